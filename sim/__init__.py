@@ -29,14 +29,17 @@ Public API:
   commands clipped to [0.6, 1.6], ``ValueError`` on NaN or a wrong length; ``None`` keeps the
   current targets), ``action_size``, ``action_slice(body)``, ``body_names``,
   ``n_points(body)``, ``n_points_total``, ``n_actuators(body)``, ``positions(body=None)`` and
-  ``velocities(body=None)`` (copies, ``(n, 2)``), ``com(body)``, ``com_velocity(body)``,
-  ``orientation(body)`` (radians in [0, 2 pi), 0 at the start, counter-clockwise), ``time``,
+  ``velocities(body=None)`` (copies, ``(n, 2)``), ``state()`` (every point's x, y, vx, vy,
+  ``(n_points_total, 4)``, read-only, no copy), ``com(body)``, ``com_velocity(body)``,
+  ``orientation(body)`` (radians in [0, 2 pi), 0 at the start, counter-clockwise) and
+  ``orientation_reference(body)`` (what it compares the points with), ``time``,
   ``steps``, ``instability``, ``unstable``; for drawing and inspection ``lattice(body)``
   (voxel corner indices and materials), ``voxel_polygons(body)`` ``(n_voxels, 4, 2)``,
   ``terrain_cells()``, ``terrain_segments()``, ``edge_targets(body)``, ``space``.
 * :class:`Lattice` / :func:`build_lattice`: a body's points (row-major top-down corner order),
   springs, voxels and actuation map.
-* :func:`rotation_angle` / :func:`centred_offsets`: the orientation measure, for any point set.
+* :func:`rotation_angle` / :func:`centred_offsets` / :func:`rotation_from_products`: the
+  orientation measure, for any point set.
 * :class:`Instability`: what went wrong, when, in which body.
 * :mod:`morphbench.sim.constants`: every physical constant (see docs/simulator.md).
 
@@ -46,7 +49,7 @@ right, then the next row down); actuator order: row-major top-down over the desi
 
 from morphbench.sim.constants import CONTROL_DT, SUBSTEPS, VOXEL
 from morphbench.sim.lattice import Lattice, build_lattice
-from morphbench.sim.measures import centred_offsets, rotation_angle
+from morphbench.sim.measures import centred_offsets, rotation_angle, rotation_from_products
 from morphbench.sim.simulation import Instability, Simulation
 from morphbench.sim.world import Body, Terrain, World, flat_ground, package, rigid_block, terrain_from_heights
 
@@ -66,5 +69,6 @@ __all__ = [
     "package",
     "rigid_block",
     "rotation_angle",
+    "rotation_from_products",
     "terrain_from_heights",
 ]

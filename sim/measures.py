@@ -33,8 +33,17 @@ def rotation_angle(reference: np.ndarray, points: np.ndarray) -> float:
         counter-clockwise) about ``pi / 2``, upside down ``pi``, on its right side ``3 pi / 2``.
     """
     # the reference offsets sum to zero, so the current centre of mass drops out of the sums
-    products = reference @ points
-    cross = products[0, 1] - products[1, 0]
-    dot = products[0, 0] + products[1, 1]
-    angle = math.atan2(cross, dot) % FULL_TURN
+    (xx, xy), (yx, yy) = (reference @ points).tolist()
+    return rotation_from_products(xx, xy, yx, yy)
+
+
+def rotation_from_products(xx: float, xy: float, yx: float, yy: float) -> float:
+    """:func:`rotation_angle` from its four sums: ``xy`` is the sum over points of reference
+    offset x times current position y, and likewise for the others (see :func:`rotation_angle`;
+    a task that computes them with other linear measurements in one product calls this).
+
+    Returns:
+        Radians in ``[0, 2 pi)``, counter-clockwise.
+    """
+    angle = math.atan2(xy - yx, xx + yy) % FULL_TURN
     return angle if angle < FULL_TURN else 0.0  # a tiny negative angle rounds up to 2 pi

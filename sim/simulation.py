@@ -343,6 +343,7 @@ class Simulation:
     def _read_state(self) -> None:
         records = _reader().states(self._space_handle)
         self._state = records[: self.n_points_total].copy() if self._order is None else records[self._order]
+        self._state.flags.writeable = False
         if self._instability is None:
             self._instability = self._check(self._state, self._steps % DEFORMATION_CHECK_INTERVAL == 0)
 
@@ -465,6 +466,15 @@ class Simulation:
         rows = range(start, start + s.lattice.n_edges)
         return np.array([self._springs[i].rest_length / self._spring_rest[i] for i in rows])
 
+    def state(self) -> np.ndarray:
+        """Every point's position and velocity, ``(n_points_total, 4)``: x, y (world units), vx, vy
+        (world units / s); points in body order (see :meth:`n_points`).
+
+        The simulator's own read-only array, without a copy: every step and reset makes a new
+        one, so an array read earlier keeps the state it had.
+        """
+        return self._state
+
     def positions(self, body: str | None = None) -> np.ndarray:
         """Point positions, ``(n_points, 2)`` world units, a copy; all bodies when ``body`` is None."""
         if body is None:
@@ -491,6 +501,11 @@ class Simulation:
         """Rotation of a body since the start, radians in [0, 2 pi), counter-clockwise (upright
         0, on its left side pi / 2, on its right side 3 pi / 2); see :func:`rotation_angle`."""
         return rotation_angle(self._reference[body], self._state[self._slice(body).points, :2])
+
+    def orientation_reference(self, body: str) -> np.ndarray:
+        """The reference :meth:`orientation` compares a body's points with: its initial offsets
+        from its centre of mass, ``(2, n_points)`` (a copy; see :func:`centred_offsets`)."""
+        return self._reference[self._slice(body).name].copy()
 
     def voxel_polygons(self, body: str) -> np.ndarray:
         """Current corners of each voxel, ``(n_voxels, 4, 2)`` world units, counter-clockwise

@@ -1,4 +1,4 @@
-"""Observation components shared by the task environments, vectorised over points and columns.
+"""The terrain sensor of the UpStepper observation, vectorised over columns.
 
 All quantities are world units (a voxel is 0.1) and world units per second.
 """
@@ -19,23 +19,6 @@ FLOOR_CAP = 5 * VOXEL
 """Terrain heights are capped at 5 voxels (0.5 world units), as in Evolution Gym."""
 _PADDING = 200
 """Columns of "no terrain" the floor sensor keeps either side of the terrain for fast lookups."""
-
-
-def relative_positions(points: np.ndarray, com: np.ndarray, out: np.ndarray | None = None) -> np.ndarray:
-    """Points relative to the centre of mass, all x then all y.
-
-    Args:
-        points: ``(n, 2)`` positions.
-        com: ``(2,)`` centre of mass.
-        out: optional ``(2 n,)`` array to write into.
-
-    Returns:
-        ``(2 n,)``: ``x_0 - com_x, ..., x_{n-1} - com_x, y_0 - com_y, ..., y_{n-1} - com_y``.
-    """
-    if out is None:
-        out = np.empty(2 * len(points), dtype=np.float64)
-    out.reshape(2, len(points))[...] = (points - com).T  # one vectorised copy, all x then all y
-    return out
 
 
 class FloorSensor:
@@ -64,6 +47,8 @@ class FloorSensor:
         np.maximum.at(tops, cells[:, 0] - self._first_column, (cells[:, 1] + 1) * VOXEL)
         self._tops = tops
         self._window = np.arange(-self.sight, self.sight + 1)
+        self._last_start = len(tops) - len(self._window)
+        self._caps = np.full(len(self._window), self.cap)  # an array operand: cheaper than a scalar
 
     @property
     def size(self) -> int:
@@ -89,8 +74,8 @@ class FloorSensor:
         """
         x, y = point
         start = math.floor(x / VOXEL) - self.sight - self._first_column
-        if 0 <= start and start + len(self._window) <= len(self._tops):
+        if 0 <= start <= self._last_start:
             surface = self._tops[start : start + len(self._window)]
         else:
             surface = self.surface(start + self._first_column + self.sight + self._window)
-        return np.minimum(y - surface, self.cap, out=out)
+        return np.minimum(y - surface, self._caps, out=out)

@@ -20,8 +20,8 @@ from typing import ClassVar
 
 import numpy as np
 
-from morphbench.tasks.base import VoxelEnv
-from morphbench.tasks.features import FloorSensor, relative_positions
+from morphbench.tasks.base import RELPOS, VoxelEnv
+from morphbench.tasks.features import FLOOR_SIGHT, FloorSensor
 from morphbench.tasks.worlds import ROBOT
 
 
@@ -35,19 +35,20 @@ class _CentreOfMassTask(VoxelEnv):
 
     def _track(self) -> None:
         self._com = self._coms[0]
-        self._com_xy = self._com.tolist()
+        self._com_xy = self._com_list[0]
 
     def _moved(self) -> tuple[float, float]:
         """The change ``(dx, dy)`` of the robot's COM over the step just taken; tracks the new COM."""
         (x0, y0), self._com = self._com_xy, self._coms[0]
-        self._com_xy = x, y = self._com.tolist()
+        self._com_xy = x, y = self._com_list[0]
         return x - x0, y - y0
 
+    observation_layout: ClassVar[tuple[tuple[str, int | None], ...]] = (("velocity", 2), (RELPOS, None))
+
     def _observe(self) -> np.ndarray:
-        out = np.empty(self.observation_size, np.float32)
-        out[:2] = self._com_velocities[0]
-        relative_positions(self._points, self._com, out[2:])
-        return out
+        self._parts["velocity"][...] = self._com_velocities[0]
+        self._write_relpos(self._com)
+        return self._finish_observation()
 
 
 class WalkerEnv(_CentreOfMassTask):
@@ -56,7 +57,6 @@ class WalkerEnv(_CentreOfMassTask):
     task_name: ClassVar[str] = "Walker-v0"
     world_name: ClassVar[str] = "walker"
     max_episode_steps: ClassVar[int] = 500
-    observation_size_extra: ClassVar[int] = 2
     goal_x: ClassVar[float] = 9.9
     """The episode ends with the bonus once the COM is right of this x (world units)."""
     goal_bonus: ClassVar[float] = 1.0
@@ -73,7 +73,6 @@ class ClimberEnv(_CentreOfMassTask):
     task_name: ClassVar[str] = "Climber-v0"
     world_name: ClassVar[str] = "climber"
     max_episode_steps: ClassVar[int] = 400
-    observation_size_extra: ClassVar[int] = 2
     goal_y: ClassVar[float] = 8.6
     """The episode ends with the bonus once the COM is above this y (world units)."""
     goal_bonus: ClassVar[float] = 1.0
@@ -96,14 +95,19 @@ class UpStepperEnv(_CentreOfMassTask):
     task_name: ClassVar[str] = "UpStepper-v0"
     world_name: ClassVar[str] = "upstepper"
     max_episode_steps: ClassVar[int] = 600
-    observation_size_extra: ClassVar[int] = 2 + 1 + 11
+    observation_layout: ClassVar[tuple[tuple[str, int | None], ...]] = (
+        ("velocity", 2),
+        ("orientation", 1),
+        (RELPOS, None),
+        ("terrain", 2 * FLOOR_SIGHT + 1),
+    )
     goal_x: ClassVar[float] = 6.9
     goal_bonus: ClassVar[float] = 2.0
     tipped_range: ClassVar[tuple[float, float]] = (math.pi / 2 - math.pi / 12, 3 * math.pi / 2 + math.pi / 12)
     """An orientation inside this closed range (radians) means the robot has tipped over:
     rotated more than 75 degrees either way."""
     tip_penalty: ClassVar[float] = -3.0
-    _orientation: float
+    oriented_bodies: ClassVar[tuple[str, ...]] = (ROBOT,)
 
     def __init__(self, *args, **kwargs) -> None:  # type: ignore[no-untyped-def]
         super().__init__(*args, **kwargs)
@@ -111,24 +115,18 @@ class UpStepperEnv(_CentreOfMassTask):
 
     def tipped(self) -> bool:
         """True when the robot's orientation (as of the last reset or step) is in :attr:`tipped_range`."""
-        return self.tipped_range[0] <= self._orientation <= self.tipped_range[1]
-
-    def _track(self) -> None:
-        super()._track()
-        self._orientation = self.sim.orientation(ROBOT)
+        return self.tipped_range[0] <= self._orientations[0] <= self.tipped_range[1]
 
     def _observe(self) -> np.ndarray:
-        n = 2 * self.n_points
-        out = np.empty(self.observation_size, np.float32)
-        out[:2] = self._com_velocities[0]
-        out[2] = self._orientation
-        relative_positions(self._points, self._com, out[3 : 3 + n])
-        self.floor.heights(self._com_xy, out[3 + n :])
-        return out
+        parts = self._parts
+        parts["velocity"][...] = self._com_velocities[0]
+        parts["orientation"][0] = self._orientations[0]
+        self._write_relpos(self._com)
+        self.floor.heights(self._com_xy, parts["terrain"])
+        return self._finish_observation()
 
     def _score(self) -> tuple[float, bool]:
         dx, _ = self._moved()
-        self._orientation = self.sim.orientation(ROBOT)
         if self.tipped():
             return dx + self.tip_penalty, True
         bonus, done = self._goal(self._com_xy[0] > self.goal_x, self.goal_bonus)

@@ -31,13 +31,14 @@ from typing import ClassVar
 
 import numpy as np
 
-from morphbench.tasks.base import VoxelEnv
-from morphbench.tasks.features import relative_positions
+from morphbench.tasks.base import RELPOS, VoxelEnv
 
 PACKAGE = "package"
 """Name of the package body in the manipulation worlds."""
 DROP_WEIGHT = 10.0
 """Weight of the package's dy in the drop penalty, as in Evolution Gym."""
+CARRY_LAYOUT: tuple[tuple[str, int | None], ...] = (("velocity", 2), ("package_offset", 2), ("package_velocity", 2), (RELPOS, None))
+"""Observation of Carrier-v0 and Pusher-v0: robot COM velocity, package - robot COM, package COM velocity, relpos."""
 
 
 class _PackageTask(VoxelEnv):
@@ -48,9 +49,12 @@ class _PackageTask(VoxelEnv):
     _robot: np.ndarray
     """The robot's COM as of the last reset or step (likewise the package's)."""
     _package: np.ndarray
+    _positions: list[list[float]]
+    """The robot's and the package's COM as Python floats (``[[x, y], [x, y]]``)."""
 
     def _track(self) -> None:
         self._robot, self._package = self._coms[0], self._coms[1]
+        self._positions = self._com_list
 
     def _advance(self) -> tuple[list[float], list[float], list[float], list[float]]:
         """Robot and package COM ``(x, y)`` before and after the step just taken; tracks the new ones.
@@ -58,9 +62,9 @@ class _PackageTask(VoxelEnv):
         Returns:
             ``(robot_before, package_before, robot_now, package_now)`` as lists of two floats.
         """
-        before = self._robot.tolist(), self._package.tolist()
+        before = self._positions
         self._track()
-        return before[0], before[1], self._robot.tolist(), self._package.tolist()
+        return before[0], before[1], self._positions[0], self._positions[1]
 
     def _drop_penalty(self, package_before: list[float], package_now: list[float]) -> float:
         """``10 x package dy`` while the package is below :attr:`drop_height`, else 0."""
@@ -68,14 +72,16 @@ class _PackageTask(VoxelEnv):
             return DROP_WEIGHT * (package_now[1] - package_before[1])
         return 0.0
 
-    def _carry_observation(self) -> np.ndarray:
-        """Robot velocity (2) + package - robot COM (2) + package velocity (2) + relpos."""
-        out = np.empty(self.observation_size, np.float32)
-        out[0:2] = self._com_velocities[0]
-        out[2:4] = self._package - self._robot
-        out[4:6] = self._com_velocities[1]
-        relative_positions(self._points, self._robot, out[6:])
-        return out
+    def _observe(self) -> np.ndarray:
+        """Write every component of :attr:`observation_layout` this class knows; return the observation."""
+        parts = self._parts
+        parts["velocity"][...] = self._com_velocities[0]
+        np.subtract(self._package, self._robot, out=parts["package_offset"])
+        parts["package_velocity"][...] = self._com_velocities[1]
+        if "package_orientation" in parts:
+            parts["package_orientation"][0] = self._orientations[0]
+        self._write_relpos(self._robot)
+        return self._finish_observation()
 
 
 class CatcherEnv(_PackageTask):
@@ -84,17 +90,15 @@ class CatcherEnv(_PackageTask):
     task_name: ClassVar[str] = "Catcher-v0"
     world_name: ClassVar[str] = "catcher"
     max_episode_steps: ClassVar[int] = 400
-    observation_size_extra: ClassVar[int] = 7
+    observation_layout: ClassVar[tuple[tuple[str, int | None], ...]] = (
+        ("package_offset", 2),
+        ("velocity", 2),
+        ("package_velocity", 2),
+        ("package_orientation", 1),
+        (RELPOS, None),
+    )
     drop_height: ClassVar[float] = 0.5
-
-    def _observe(self) -> np.ndarray:
-        out = np.empty(self.observation_size, np.float32)
-        out[0:2] = self._package - self._robot
-        out[2:4] = self._com_velocities[0]
-        out[4:6] = self._com_velocities[1]
-        out[6] = self.sim.orientation(PACKAGE)
-        relative_positions(self._points, self._robot, out[7:])
-        return out
+    oriented_bodies: ClassVar[tuple[str, ...]] = (PACKAGE,)
 
     def _score(self) -> tuple[float, bool]:
         robot0, package0, robot, package = self._advance()
@@ -108,14 +112,11 @@ class CarrierEnv(_PackageTask):
     task_name: ClassVar[str] = "Carrier-v0"
     world_name: ClassVar[str] = "carrier"
     max_episode_steps: ClassVar[int] = 500
-    observation_size_extra: ClassVar[int] = 6
+    observation_layout: ClassVar[tuple[tuple[str, int | None], ...]] = CARRY_LAYOUT
     drop_height: ClassVar[float] = 0.3
     goal_x: ClassVar[float] = 9.9
     """The episode ends with the bonus once the robot's COM is right of this x."""
     goal_bonus: ClassVar[float] = 1.0
-
-    def _observe(self) -> np.ndarray:
-        return self._carry_observation()
 
     def _score(self) -> tuple[float, bool]:
         robot0, package0, robot, package = self._advance()
@@ -130,13 +131,10 @@ class PusherEnv(_PackageTask):
     task_name: ClassVar[str] = "Pusher-v0"
     world_name: ClassVar[str] = "pusher"
     max_episode_steps: ClassVar[int] = 500
-    observation_size_extra: ClassVar[int] = 6
+    observation_layout: ClassVar[tuple[tuple[str, int | None], ...]] = CARRY_LAYOUT
     drop_height: ClassVar[float] = 0.0
     goal_x: ClassVar[float] = 9.9
     goal_bonus: ClassVar[float] = 1.0
-
-    def _observe(self) -> np.ndarray:
-        return self._carry_observation()
 
     def _score(self) -> tuple[float, bool]:
         robot0, package0, robot, package = self._advance()

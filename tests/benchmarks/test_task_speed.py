@@ -3,11 +3,15 @@
 Run with ``pytest tests/benchmarks/test_task_speed.py --benchmark-only -m ''``. Each benchmark
 plays :data:`STEPS` steps of random actions (the same for the env and the raw simulator) from a
 reset; ``extra_info`` records steps per second. The gymnasium layer (observation, reward, time
-limit, ``info``) should add at most 15 % to the raw simulator step: compare ``env-<task>`` with
-``sim-<task>``, or ``layer-<task>`` (the layer alone) with ``sim-<task>`` / STEPS.
+limit, ``info``) should add at most 15 % to the raw simulator step: ``layer-<task>`` times the
+layer alone and records it as a share of the raw step in ``extra_info["percent_of_raw_step"]``
+(against the best of :data:`ROUNDS` raw rounds timed in the same test); ``env-<task>`` against
+``sim-<task>`` gives the same comparison end to end, with more noise.
 """
 
 from __future__ import annotations
+
+import timeit
 
 import numpy as np
 import pytest
@@ -70,13 +74,15 @@ def test_gymnasium_layer_cost_per_step(benchmark, name: str) -> None:
     """What the environment adds to each simulator step (reward, observation, time limit, info),
     timed without the simulator step itself: compare with ``sim-<task>`` / STEPS."""
     env = ROBOT_TASKS[name].make_env(BIPED)
+    actions = _actions()
+    raw = Simulation(env.unwrapped.sim.world)
+    raw_round = min(timeit.repeat(lambda: [raw.step(a) for a in actions], setup=raw.reset, number=1, repeat=ROUNDS))
     env.reset(seed=0)
-    for action in _actions()[:20]:
+    for action in actions[:20]:
         env.step(action)
     # the simulator with its step removed (an instance attribute shadows the method): the
     # environment's own work is all that remains
     env.unwrapped.sim.step = lambda actions: None
-    actions = _actions()
 
     def play() -> None:
         step = env.step
@@ -87,3 +93,4 @@ def test_gymnasium_layer_cost_per_step(benchmark, name: str) -> None:
     benchmark.name = f"layer-{name}"
     benchmark.pedantic(play, rounds=ROUNDS * 4, iterations=1)
     benchmark.extra_info["microseconds_per_step"] = 1e6 * benchmark.stats.stats.min / STEPS
+    benchmark.extra_info["percent_of_raw_step"] = 100 * benchmark.stats.stats.min / raw_round

@@ -3,7 +3,7 @@
 import numpy as np
 import pytest
 
-from morphbench.sim import Body, Simulation, Terrain, World, flat_ground, package
+from morphbench.sim import Body, Simulation, Terrain, World, flat_ground, package, rotation_angle
 from morphbench.sim.constants import TERRAIN_CLEARANCE
 
 BIPED = np.array([[3, 3, 3, 3, 3], [3, 3, 3, 3, 3], [3, 3, 0, 3, 3], [3, 3, 0, 3, 3], [3, 3, 0, 3, 3]])
@@ -25,6 +25,32 @@ def test_points_and_actuators_are_counted_per_body() -> None:
     assert sim.positions("robot").shape == (36, 2)
     assert sim.velocities("package").shape == (12, 2)
     assert sim.positions().shape == (48, 2)
+
+
+def test_state_is_one_read_only_array_that_later_steps_leave_alone() -> None:
+    world = World(bodies=(Body("robot", BIPED, (1, 1)), package(origin=(8, 1))), terrain=(flat_ground(20),))
+    sim = Simulation(world)
+    sim.step(np.full(22, 1.6))
+    state = sim.state()
+    assert state.shape == (48, 4)
+    np.testing.assert_array_equal(state[:, :2], sim.positions())
+    np.testing.assert_array_equal(state[:, 2:], sim.velocities())
+    with pytest.raises(ValueError, match="read-only"):
+        state[0, 0] = 1.0
+    kept = state.copy()
+    sim.step(np.full(22, 0.6))
+    np.testing.assert_array_equal(state, kept)
+    assert not np.array_equal(sim.state(), kept)
+
+
+def test_orientation_is_computed_from_the_orientation_reference() -> None:
+    sim = Simulation(make_walker_world())
+    for _ in range(30):
+        sim.step(np.linspace(0.6, 1.6, 22))
+    reference = sim.orientation_reference("robot")
+    assert reference.shape == (2, 36)
+    np.testing.assert_allclose(reference.sum(axis=1), 0.0, atol=1e-12)
+    assert sim.orientation("robot") == rotation_angle(reference, sim.positions("robot"))
 
 
 def test_initial_positions_follow_the_world_grid() -> None:

@@ -5,7 +5,7 @@ import math
 import numpy as np
 import pytest
 
-from morphbench.sim import build_lattice, centred_offsets, rotation_angle
+from morphbench.sim import build_lattice, centred_offsets, rotation_angle, rotation_from_products
 
 
 def rotated(points: np.ndarray, angle: float, shift: tuple[float, float] = (0.0, 0.0)) -> np.ndarray:
@@ -33,3 +33,11 @@ def test_a_sheared_body_reads_its_average_rotation() -> None:
     reference = centred_offsets(points)
     noise = np.random.default_rng(0).normal(0.0, 0.002, points.shape)
     assert rotation_angle(reference, rotated(points, 0.5) + noise) == pytest.approx(0.5, abs=0.02)
+
+
+def test_rotation_from_products_agrees_with_rotation_angle() -> None:
+    points = build_lattice(np.array([[3, 3, 3], [3, 0, 3]])).rest * 0.1
+    reference = centred_offsets(points)
+    moved = rotated(points, 2.5, shift=(1.0, 0.3))
+    (xx, xy), (yx, yy) = reference @ moved
+    assert rotation_from_products(xx, xy, yx, yy) == rotation_angle(reference, moved)

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import math
 from collections.abc import Callable
 
 import numpy as np
@@ -24,20 +25,23 @@ class ScriptedSimulation:
     """Stands in for :class:`morphbench.sim.Simulation` with states set by the test.
 
     Bodies are given as rest point arrays; :meth:`move` schedules what the next :meth:`step`
-    does to a body (a translation, an orientation, an instability), so a test knows exactly the
-    displacement the environment sees.
+    does to a body (a translation, a rotation to a given orientation, an instability), so a test
+    knows exactly the displacement the environment sees. The orientation is a rigid rotation of
+    the body's starting shape about its centre of mass, so the environment measures it from the
+    points as it does with the real simulator.
     """
 
     def __init__(self, bodies: dict[str, np.ndarray]) -> None:
         self._points = {name: np.array(points, dtype=np.float64) for name, points in bodies.items()}
         self._velocity = {name: np.zeros(2) for name in bodies}
-        self._orientation = {name: 0.0 for name in bodies}
+        self._shape = {name: points - points.mean(axis=0) for name, points in self._points.items()}
         self._pending: list[tuple[str, np.ndarray, float | None]] = []
         self._unstable_next = False
         self.steps = 0
 
     def move(self, body: str, dx: float = 0.0, dy: float = 0.0, orientation: float | None = None) -> None:
-        """On the next step, translate ``body`` by ``(dx, dy)`` (and set its orientation)."""
+        """On the next step, translate ``body`` by ``(dx, dy)`` (and turn it to ``orientation``,
+        radians counter-clockwise from its starting shape)."""
         self._pending.append((body, np.array([dx, dy]), orientation))
 
     def place(self, body: str, com: tuple[float, float]) -> None:
@@ -55,10 +59,11 @@ class ScriptedSimulation:
         for name in self._velocity:
             self._velocity[name] = np.zeros(2)
         for body, shift, orientation in self._pending:
+            if orientation is not None:
+                cos, sin = math.cos(orientation), math.sin(orientation)
+                self._points[body] = self.com(body) + self._shape[body] @ np.array([[cos, sin], [-sin, cos]])
             self._points[body] += shift
             self._velocity[body] = shift / 0.01
-            if orientation is not None:
-                self._orientation[body] = orientation
         self._pending.clear()
         return None
 
@@ -80,8 +85,11 @@ class ScriptedSimulation:
         names = list(self._points) if body is None else [body]
         return np.concatenate([np.tile(self._velocity[name], (len(self._points[name]), 1)) for name in names])
 
-    def orientation(self, body: str) -> float:
-        return self._orientation[body]
+    def state(self) -> np.ndarray:
+        return np.concatenate([self.positions(), self.velocities()], axis=1)
+
+    def orientation_reference(self, body: str) -> np.ndarray:
+        return self._shape[body].T.copy()
 
 
 def _script(env) -> ScriptedSimulation:  # type: ignore[no-untyped-def]

@@ -8,7 +8,7 @@ import numpy as np
 import pytest
 
 from morphbench.tasks import CARRIER, CATCHER, CLIMBER, PUSHER, UPSTEPPER, WALKER
-from morphbench.tasks.features import FloorSensor, relative_positions
+from morphbench.tasks.features import FloorSensor
 from morphbench.tasks.worlds import load_world
 
 
@@ -27,9 +27,22 @@ def _relpos(sim, body: str = "robot") -> np.ndarray:  # type: ignore[no-untyped-
     return np.concatenate([points[:, 0] - com[0], points[:, 1] - com[1]])
 
 
-def test_relative_positions_are_all_x_then_all_y() -> None:
-    points = np.array([[1.0, 2.0], [3.0, 6.0]])
-    np.testing.assert_allclose(relative_positions(points, points.mean(axis=0)), [-1.0, 1.0, -2.0, 2.0])
+def test_observation_slices_name_the_components_in_order(biped) -> None:
+    env = UPSTEPPER.make_env(biped)
+    assert env.observation_slices == {"velocity": slice(0, 2), "orientation": slice(2, 3), "relpos": slice(3, 75), "terrain": slice(75, 86)}
+    observation, _ = env.reset(seed=0)
+    np.testing.assert_allclose(observation[env.observation_slices["relpos"]], _relpos(env.sim), atol=1e-6)
+
+
+@pytest.mark.parametrize("task", [WALKER, UPSTEPPER, CATCHER, PUSHER], ids=lambda t: t.name)
+def test_every_step_returns_a_new_observation(task, biped) -> None:
+    env = task.make_env(biped)
+    first, _ = env.reset(seed=0)
+    kept = first.copy()
+    second = env.step(np.full(env.action_space.shape, 1.5, np.float32))[0]
+    env.step(np.full(env.action_space.shape, 0.6, np.float32))
+    np.testing.assert_array_equal(first, kept)
+    assert second is not first and second.dtype == np.float32
 
 
 @pytest.mark.parametrize("task", [WALKER, CLIMBER], ids=lambda t: t.name)
