@@ -9,15 +9,20 @@ actor and critic MLPs of 2 x 64 tanh units, a deterministic evaluation episode e
 
 How a design becomes a fitness:
 
-1. ``envs`` copies of the task's environment run in a gymnasium ``SyncVectorEnv`` (one process:
-   one evaluation uses one core; the harness runs evaluations in parallel). Sub-environment
-   ``k`` is reset with seed ``evaluation seed + 1 + k``.
+1. ``envs`` copies of the task's environment run in lockstep in one gymnasium vector env (one
+   process: one evaluation uses one core; the harness runs evaluations in parallel):
+   :class:`~morphbench.protocols._vector.EpisodeEndVectorEnv`, ``SyncVectorEnv``'s same-step
+   autoreset without merging every step's info. Sub-environment ``k`` is reset with seed
+   ``evaluation seed + 1 + k``.
 2. Observations are normalised by running mean and variance shared by all sub-environments and
    clipped to +-``obs_clip``; rewards are divided by the running standard deviation of the
    discounted return and clipped to +-``reward_clip`` (as baselines' ``VecNormalize``).
-3. The Gaussian policy acts in a normalised action space: ``a`` in [-1, 1] maps to the task's
-   [0.6, 1.6] by ``1.1 + 0.5 a`` (samples are clipped when sent to the environment and stored
-   unclipped for the likelihood ratio), so the untrained policy's mean is the neutral action.
+3. Torch learns; acting runs the actor in numpy (:class:`NumpyActor`, weights copied after
+   every update): on a batch of 4 observations torch's per-operation overhead costs several
+   times the network's arithmetic. The Gaussian policy acts in a normalised action space:
+   ``a`` in [-1, 1] maps to the task's [0.6, 1.6] by ``1.1 + 0.5 a`` (samples are clipped when
+   sent to the environment and stored unclipped for the likelihood ratio), so the untrained
+   policy's mean is the neutral action.
 4. Every ``eval_interval`` updates and after the last one, the deterministic policy (the mean
    action, with the normalisation statistics frozen) plays one episode from
    ``reset(seed=evaluation seed)``. The fitness is the best of these returns, the best policy's
@@ -41,7 +46,6 @@ import math
 from functools import partial
 from typing import Any, ClassVar
 
-import gymnasium
 import numpy as np
 import torch
 from torch import nn
@@ -50,6 +54,7 @@ from morphbench.evaluation import Evaluation
 from morphbench.params import Param, ParameterError
 from morphbench.protocols._gait import ACTION_CENTRE, ACTION_HALF_RANGE
 from morphbench.protocols._rollout import run_episode
+from morphbench.protocols._vector import EpisodeEndVectorEnv
 from morphbench.protocols.base import Controller, Protocol
 from morphbench.tasks.spec import EnvTask
 from morphbench.threads import single_threaded_torch
@@ -178,10 +183,6 @@ class Agent(nn.Module):
         """State values, shape ``(batch,)``."""
         return self.critic(obs).squeeze(-1)
 
-    def sample(self, obs: torch.Tensor, noise: torch.Tensor) -> torch.Tensor:
-        """Actions for a batch of observations, given standard normal ``noise`` of the same shape."""
-        return self.actor_mean(obs) + self.actor_logstd.exp() * noise
-
     def evaluate_actions(
         self, obs: torch.Tensor, action: torch.Tensor
     ) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
@@ -240,6 +241,40 @@ def to_env_action(action: np.ndarray) -> np.ndarray:
 # ---------------------------------------------------------------------------------------------
 
 
+class NumpyActor:
+    """The actor-mean MLP evaluated in numpy, float32: ``HIDDEN_LAYERS`` tanh layers and a linear output.
+
+    Args:
+        weights: the MLP's ``nn.Sequential`` state-dict entries as float32 arrays
+            (``"0.weight"``, ``"0.bias"``, ``"2.weight"``, ...; weights ``(out, in)``).
+    """
+
+    def __init__(self, weights: dict[str, np.ndarray]) -> None:
+        linear = [2 * layer for layer in range(HIDDEN_LAYERS + 1)]  # Linear modules sit between the Tanh ones
+        self.layers = [
+            (np.ascontiguousarray(np.asarray(weights[f"{i}.weight"], np.float32).T), np.asarray(weights[f"{i}.bias"], np.float32))
+            for i in linear
+        ]
+
+    @classmethod
+    def of(cls, actor: nn.Sequential) -> "NumpyActor":
+        """A numpy copy of a torch actor-mean MLP's current weights."""
+        return cls({key: value.detach().numpy() for key, value in actor.state_dict().items()})
+
+    @property
+    def sizes(self) -> tuple[int, int, int]:
+        """``(obs_dim, hidden, act_dim)``."""
+        return self.layers[0][0].shape[0], self.layers[0][0].shape[1], self.layers[-1][0].shape[1]
+
+    def __call__(self, obs: np.ndarray) -> np.ndarray:
+        """Mean actions ``(batch, act_dim)`` for float32 observations ``(batch, obs_dim)``."""
+        x = obs
+        for weight, bias in self.layers[:-1]:
+            x = np.tanh(x @ weight + bias)
+        weight, bias = self.layers[-1]
+        return x @ weight + bias
+
+
 class DeterministicPolicy:
     """The mean action of a trained actor behind frozen observation normalisation.
 
@@ -253,25 +288,14 @@ class DeterministicPolicy:
 
     def __init__(self, arrays: dict[str, np.ndarray]) -> None:
         self.arrays = arrays
-        weights = {
-            key.removeprefix("actor."): torch.from_numpy(np.array(value))
-            for key, value in arrays.items()
-            if key.startswith("actor.")
-        }
-        obs_dim = weights["0.weight"].shape[1]
-        hidden = weights["0.weight"].shape[0]
-        act_dim = weights[f"{2 * HIDDEN_LAYERS}.weight"].shape[0]
-        self.actor = mlp(obs_dim, hidden, act_dim, 1.0, torch.Generator())  # weights replaced below
-        self.actor.load_state_dict(weights)
+        self.actor = NumpyActor({key.removeprefix("actor."): value for key, value in arrays.items() if key.startswith("actor.")})
         self.obs_mean, self.obs_var = arrays["obs_mean"], arrays["obs_var"]
         self.obs_clip = float(arrays["obs_clip"])
 
     def __call__(self, observation: np.ndarray, step: int) -> np.ndarray:
         """Controller interface: the action for one observation (``step`` is unused)."""
         obs = normalise(np.asarray(observation, np.float32), self.obs_mean, self.obs_var, self.obs_clip)
-        with torch.no_grad():
-            mean = self.actor(torch.from_numpy(obs)[None])[0].numpy()
-        return to_env_action(mean)
+        return to_env_action(self.actor(obs[None])[0])
 
     def to_bytes(self) -> bytes:
         """The ``.npz`` bytes of the arrays (load them back with :func:`load_policy`)."""
@@ -372,23 +396,19 @@ class PPOProtocol(Protocol):
         evaluation_points = set(self.evaluation_updates())
         generator = torch.Generator().manual_seed(seed)
 
-        envs = gymnasium.vector.SyncVectorEnv(
-            [partial(task.make_env, design) for _ in range(num_envs)],
-            copy=False,
-            autoreset_mode=gymnasium.vector.AutoresetMode.SAME_STEP,
-        )
+        envs = EpisodeEndVectorEnv([partial(task.make_env, design) for _ in range(num_envs)])
         eval_env = task.make_env(design)
         try:
             obs_dim = int(np.prod(envs.single_observation_space.shape))
             act_dim = int(np.prod(envs.single_action_space.shape))
             agent = Agent(obs_dim, act_dim, p["hidden"], generator)
-            optimizer = torch.optim.Adam(agent.parameters(), lr=p["learning_rate"], eps=ADAM_EPSILON, fused=True)
+            optimizer = torch.optim.Adam(agent.parameters(), lr=p["learning_rate"], eps=ADAM_EPSILON, foreach=True)
             obs_stats = RunningMeanStd((obs_dim,))
             return_normaliser = ReturnNormaliser(num_envs, p["gamma"], p["reward_clip"])
 
-            # Rollout storage.
-            obs = torch.zeros((num_steps, num_envs, obs_dim))
-            actions = torch.zeros((num_steps, num_envs, act_dim))
+            # Rollout storage (numpy; the torch tensors of the update share its memory).
+            obs = np.zeros((num_steps, num_envs, obs_dim), np.float32)
+            actions = np.zeros((num_steps, num_envs, act_dim), np.float32)
             rewards = np.zeros((num_steps, num_envs), np.float32)
             dones = np.zeros((num_steps, num_envs), np.float32)
 
@@ -402,7 +422,7 @@ class PPOProtocol(Protocol):
             raw_obs, _ = envs.reset(seed=seed + 1)
             raw_obs = raw_obs.reshape(num_envs, obs_dim)
             obs_stats.update(raw_obs)
-            next_obs = torch.from_numpy(normalise(raw_obs, obs_stats.mean, obs_stats.var, p["obs_clip"]))
+            next_obs = normalise(raw_obs, obs_stats.mean, obs_stats.var, p["obs_clip"])
             next_done = np.zeros(num_envs, np.float32)
 
             for update in range(1, self.updates + 1):
@@ -410,55 +430,57 @@ class PPOProtocol(Protocol):
                     fraction = 1.0 - (update - 1.0) / self.updates
                     optimizer.param_groups[0]["lr"] = fraction * p["learning_rate"]
 
-                # 1. Collect a rollout of num_steps steps in every sub-environment. Only the actor
-                #    runs per step: log-probabilities and values (same parameters) are computed
-                #    for the whole rollout at once afterwards.
-                noise = torch.randn((num_steps, num_envs, act_dim), generator=generator)
+                # 1. Collect a rollout of num_steps steps in every sub-environment with the
+                #    current policy, acting in numpy. Log-probabilities and values (same
+                #    parameters) are computed for the whole rollout at once afterwards.
+                actor = NumpyActor.of(agent.actor_mean)
+                scaled_noise = (agent.actor_logstd.detach().exp() * torch.randn((num_steps, num_envs, act_dim), generator=generator)).numpy()
                 for step in range(num_steps):
                     obs[step] = next_obs
                     dones[step] = next_done
-                    with torch.inference_mode():
-                        actions[step] = agent.sample(next_obs, noise[step])
+                    actions[step] = actor(next_obs) + scaled_noise[step]
 
-                    raw_obs, reward, terminated, truncated, infos = envs.step(to_env_action(actions[step].numpy()))
+                    raw_obs, reward, terminated, truncated, infos = envs.step(to_env_action(actions[step]))
                     done = np.logical_or(terminated, truncated)
                     episode_returns += reward
-                    for index in np.flatnonzero(done):
-                        finished_returns.append(float(episode_returns[index]))
-                        episode_returns[index] = 0.0
-                    unstable_flags = infos.get("final_info", {}).get("unstable")
-                    if unstable_flags is not None:
-                        unstable_episodes += int(np.count_nonzero(np.asarray(unstable_flags, bool) & done))
+                    if infos:
+                        for index in np.flatnonzero(done):
+                            finished_returns.append(float(episode_returns[index]))
+                            episode_returns[index] = 0.0
+                        unstable_flags = infos["final_info"].get("unstable")
+                        if unstable_flags is not None:
+                            unstable_episodes += int(np.count_nonzero(np.asarray(unstable_flags, bool) & done))
 
                     rewards[step] = return_normaliser(reward, done)
                     raw_obs = raw_obs.reshape(num_envs, obs_dim)
                     obs_stats.update(raw_obs)
-                    next_obs = torch.from_numpy(normalise(raw_obs, obs_stats.mean, obs_stats.var, p["obs_clip"]))
+                    next_obs = normalise(raw_obs, obs_stats.mean, obs_stats.var, p["obs_clip"])
                     next_done = done.astype(np.float32)
 
                 # 2. Generalised advantage estimates, bootstrapped from the last observation.
-                b_obs = obs.reshape(batch_size, obs_dim)
-                b_actions = actions.reshape(batch_size, act_dim)
+                b_obs = torch.from_numpy(obs.reshape(batch_size, obs_dim))
+                b_actions = torch.from_numpy(actions.reshape(batch_size, act_dim))
                 with torch.no_grad():
                     b_logprobs, _, b_values = agent.evaluate_actions(b_obs, b_actions)
                     values = b_values.numpy().reshape(num_steps, num_envs)
-                    next_value = agent.value(next_obs).numpy()
+                    next_value = agent.value(torch.from_numpy(next_obs)).numpy()
                 advantages = generalised_advantages(
                     rewards, values, dones, next_value, next_done, p["gamma"], p["gae_lambda"]
                 )
                 returns = advantages + values
 
-                # 3. Optimise the clipped surrogate objective on shuffled minibatches.
-                b_advantages = torch.from_numpy(advantages.reshape(-1))
-                b_returns = torch.from_numpy(returns.reshape(-1))
+                # 3. Optimise the clipped surrogate objective on shuffled minibatches (the batch
+                #    is permuted once per epoch, so each minibatch is a slice).
+                batch = (b_obs, b_actions, b_logprobs, torch.from_numpy(advantages.reshape(-1)), torch.from_numpy(returns.reshape(-1)), b_values)
                 for _ in range(p["update_epochs"]):
                     order = torch.randperm(batch_size, generator=generator)
+                    e_obs, e_actions, e_logprobs, e_advantages, e_returns, e_values = (column[order] for column in batch)
                     for start in range(0, batch_size, minibatch_size):
-                        mb = order[start : start + minibatch_size]
-                        new_logprob, entropy, new_value = agent.evaluate_actions(b_obs[mb], b_actions[mb])
-                        ratio = (new_logprob - b_logprobs[mb]).exp()
+                        mb = slice(start, start + minibatch_size)
+                        new_logprob, entropy, new_value = agent.evaluate_actions(e_obs[mb], e_actions[mb])
+                        ratio = (new_logprob - e_logprobs[mb]).exp()
 
-                        mb_advantages = b_advantages[mb]
+                        mb_advantages = e_advantages[mb]
                         if p["norm_adv"]:
                             mb_advantages = (mb_advantages - mb_advantages.mean()) / (mb_advantages.std() + 1e-8)
                         policy_loss = torch.max(
@@ -466,13 +488,12 @@ class PPOProtocol(Protocol):
                             -mb_advantages * ratio.clamp(1.0 - p["clip_coef"], 1.0 + p["clip_coef"]),
                         ).mean()
 
+                        mb_returns, mb_values = e_returns[mb], e_values[mb]
                         if p["clip_vloss"]:
-                            clipped = b_values[mb] + (new_value - b_values[mb]).clamp(-p["clip_coef"], p["clip_coef"])
-                            value_loss = 0.5 * torch.max(
-                                (new_value - b_returns[mb]) ** 2, (clipped - b_returns[mb]) ** 2
-                            ).mean()
+                            clipped = mb_values + (new_value - mb_values).clamp(-p["clip_coef"], p["clip_coef"])
+                            value_loss = 0.5 * torch.max((new_value - mb_returns) ** 2, (clipped - mb_returns) ** 2).mean()
                         else:
-                            value_loss = 0.5 * ((new_value - b_returns[mb]) ** 2).mean()
+                            value_loss = 0.5 * ((new_value - mb_returns) ** 2).mean()
 
                         loss = policy_loss - p["ent_coef"] * entropy.mean() + p["vf_coef"] * value_loss
                         optimizer.zero_grad()

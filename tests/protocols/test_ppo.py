@@ -13,6 +13,8 @@ from morphbench.params import ParameterError
 from morphbench.protocols._rollout import run_episode
 from morphbench.protocols.ppo import (
     POLICY_ARTIFACT,
+    Agent,
+    NumpyActor,
     PPOProtocol,
     RunningMeanStd,
     generalised_advantages,
@@ -105,9 +107,23 @@ def test_kept_policy_is_plain_float32_arrays_and_replays_the_fitness(task, desig
     policy = load_policy(blob)
     replay = run_episode(task.make_env(design), policy, evaluation.info["reset_seed"], task.max_episode_steps)
     assert replay.episode_return == evaluation.fitness
-    assert protocol.controller(design, evaluation)(np.zeros(policy.actor[0].in_features), 0).shape == (
+    assert protocol.controller(design, evaluation)(np.zeros(policy.actor.sizes[0], np.float32), 0).shape == (
         task.make_env(design).action_space.shape
     )
+
+
+def test_the_numpy_actor_computes_what_the_torch_actor_does():
+    agent = Agent(obs_dim=7, act_dim=3, hidden=16, generator=torch.Generator().manual_seed(0))
+    with torch.no_grad():
+        for parameter in agent.actor_mean.parameters():  # leave the near-zero initial output layer
+            parameter.normal_(generator=torch.Generator().manual_seed(1))
+    obs = np.random.default_rng(0).normal(size=(5, 7)).astype(np.float32)
+    with torch.no_grad():
+        expected = agent.actor_mean(torch.from_numpy(obs)).numpy()
+    actor = NumpyActor.of(agent.actor_mean)
+    assert actor.sizes == (7, 16, 3)
+    np.testing.assert_allclose(actor(obs), expected, rtol=1e-5, atol=1e-6)
+    assert actor(obs).dtype == np.float32
 
 
 def test_no_artifact_when_the_policy_is_not_kept(task, design):
