@@ -151,9 +151,11 @@ def test_cppn_neat_beats_random_search_on_match_at_a_budget_of_1000(tmp_path: Pa
 @pytest.mark.slow
 @pytest.mark.xfail(
     strict=True,
-    reason="known limitation, issue 6 stays open: a CPPN over (x, y, distance) expresses regular patterns, "
-    "and Trap-v0's decoy and target are irregular (random per cell); over 6 seeds CPPN-NEAT's best "
-    "fitness does not beat random search's (one-sided rank-sum p = 0.34; mean best-so-far p = 0.20)",
+    reason="known limitation (issue 6 blocked on it): at Evolution Gym's settings (25 genomes, sigmoid "
+    "CPPNs starting from one hidden node) CPPN-NEAT climbs slowly in 1000 evaluations: on Trap-v0 its "
+    "best over 6 seeds averages 0.385 against random search's 0.381 (one-sided rank-sum p = 0.34; mean "
+    "best-so-far p = 0.20), and a bilaterally symmetric target and decoy did not change that (p = 0.34); "
+    "on Match-v0 it beats random search only narrowly (0.57 against 0.51; GA 0.95)",
 )
 def test_cppn_neat_beats_random_search_on_the_deceptive_trap_at_a_budget_of_1000(tmp_path: Path) -> None:
     assert beats_random("cppn-neat", "Trap-v0", 1000, [0, 1, 2, 3, 4, 5], "best", tmp_path) < 0.01
