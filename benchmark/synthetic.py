@@ -14,7 +14,7 @@ same target.
   target earns nothing while the broad basin of the decoy rewards every step towards it, so
   greedy climbing is led to the decoy's 0.8, away from the global optimum (the target, 1.0);
   each row is a separate trap, so the landscape has a local optimum per combination of solved
-  rows. Random designs score about 0.2 (best of 1000 about 0.45).
+  rows. Random designs score about 0.15 (best of 1000 about 0.35 to 0.42).
 
 Invalid designs receive :data:`INVALID_FITNESS`, below every reachable fitness.
 """
