@@ -5,8 +5,10 @@ plays :data:`STEPS` steps of random actions (the same for the env and the raw si
 reset; ``extra_info`` records steps per second. The gymnasium layer (observation, reward, time
 limit, ``info``) should add at most 15 % to the raw simulator step: ``layer-<task>`` times the
 layer alone and records it as a share of the raw step in ``extra_info["percent_of_raw_step"]``
-(against the best of :data:`ROUNDS` raw rounds timed in the same test); ``env-<task>`` against
-``sim-<task>`` gives the same comparison end to end, with more noise.
+(against the best of :data:`ROUNDS` raw rounds timed in the same test); ``env-<task>`` records
+the end-to-end comparison in ``extra_info["percent_over_raw_step"]``: the best environment
+round against the best raw-simulator round, :data:`INTERLEAVED_ROUNDS` of each timed
+alternately so that a change in the machine's load affects both alike (resets not timed).
 """
 
 from __future__ import annotations
@@ -23,6 +25,12 @@ BIPED = np.array([[3, 3, 3, 3, 3], [3, 3, 3, 3, 3], [3, 3, 0, 3, 3], [3, 3, 0, 3
 STEPS = 200
 """Steps per timed round: within every task's episode, so no reset is timed."""
 ROUNDS = 5
+INTERLEAVED_ROUNDS = 15
+
+
+def _timed_round(play, reset) -> float:  # type: ignore[no-untyped-def]
+    """Seconds of one round of ``play`` after ``reset`` (the reset not timed)."""
+    return timeit.timeit(play, setup=reset, number=1)
 
 
 def _actions() -> np.ndarray:
@@ -43,10 +51,22 @@ def test_env_steps_per_second(benchmark, name: str) -> None:
         for action in actions:
             step(action)
 
+    sim = Simulation(env.unwrapped.sim.world)
+
+    def play_raw() -> None:
+        step = sim.step
+        for action in actions:
+            step(action)
+
     benchmark.group = name
     benchmark.name = f"env-{name}"
     benchmark.pedantic(play, setup=setup, rounds=ROUNDS, iterations=1)
     benchmark.extra_info["steps_per_second"] = STEPS / benchmark.stats.stats.mean
+    env_rounds, raw_rounds = [], []
+    for _ in range(INTERLEAVED_ROUNDS):
+        env_rounds.append(_timed_round(play, setup))
+        raw_rounds.append(_timed_round(play_raw, sim.reset))
+    benchmark.extra_info["percent_over_raw_step"] = 100 * (min(env_rounds) / min(raw_rounds) - 1)
 
 
 @pytest.mark.parametrize("name", list(ROBOT_TASKS))
