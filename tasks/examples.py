@@ -4,8 +4,8 @@ For each robot task ``examples.json`` holds a hand-made design and an open-loop 
 (one period, centre and amplitude, one phase per actuator) tuned offline with CMA-ES on our
 simulator (:mod:`morphbench.tasks.tune_examples`), and what the pair achieves against standing
 still: the Walker reaches its goal bonus, the Climber rises, the Carrier keeps its package on,
-the UpStepper climbs steps, the Catcher gets closer to its package; the Pusher pushes its package
-most of the way but does not reach its goal bonus (docs/tasks.md gives the figures). The tests in
+the UpStepper climbs steps, the Catcher gets closer to its package, the Pusher pushes its package
+ahead of it to its goal bonus (docs/tasks.md gives the figures). The tests in
 tests/tasks/test_examples.py check the claims.
 
     from morphbench.tasks.examples import load_examples, play
@@ -54,8 +54,8 @@ class PeriodicGait:
     Attributes:
         period: period in control steps.
         phases: one phase per actuator (radians), actuators row-major top-down.
-        centre: mean command.
-        amplitude: amplitude of the command.
+        centre: centre of the sine (the mean command while the wave does not saturate).
+        amplitude: amplitude of the command (well above 0.5 it gives a nearly square wave).
     """
 
     period: float

@@ -1,17 +1,20 @@
 """Re-tune the example gaits of ``examples.json`` on the current simulator with CMA-ES.
 
-    python -m morphbench.tasks.tune_examples [--task NAME ...] [--generations 30] [--out FILE] [--refine]
+    python -m morphbench.tasks.tune_examples [--task NAME ...] [--generations 30] [--out FILE] [--refine] [--seed 0]
 
 For each task, every hand-made design of :data:`CANDIDATE_DESIGNS` gets a periodic gait
 (period, centre, amplitude, one phase per actuator; :class:`~morphbench.tasks.examples.PeriodicGait`)
 tuned by CMA-ES (population :data:`POPULATION`, seeded, so a run is reproducible) to maximise
-the mean episode return over :data:`TUNING_SEEDS`; the best (design, gait) is written with what
-it achieved. ``--refine`` continues from the gait already recorded for a task instead. The
-recorded gaits came from fresh searches followed by one or two refinements (the Climber's from a
+the mean episode return over :data:`TUNING_SEEDS` (plus :data:`ARRIVAL_WEIGHT` per step left
+when the goal is reached early); the best (design, gait) is written with what it achieved.
+``--refine`` continues from the gait already recorded for a task instead, and keeps it if no
+candidate beats it (so repeated refinements never lose ground); ``--seed`` picks the CMA-ES
+seed, so a chain of refinements with different seeds explores differently. The recorded
+gaits came from fresh searches followed by one or two refinements (the Climber's from a
 hand-set inch-worm phase pattern: grip rows in antiphase, stretching rows a quarter period
-between); a fresh run of 30 generations reaches most but not all of their returns. Run it again
-whenever the simulator's physics changes: the examples are a property
-of the physics.
+between; the Pusher's from several, see docs/tasks.md); a fresh run of 30 generations reaches
+most but not all of their returns. Run it again whenever the simulator's physics changes: the
+examples are a property of the physics.
 """
 
 from __future__ import annotations
@@ -24,6 +27,7 @@ from collections.abc import Sequence
 from pathlib import Path
 
 import cma
+import gymnasium
 import numpy as np
 
 from morphbench.design import ACTUATORS
@@ -32,6 +36,10 @@ from morphbench.tasks.robot_tasks import ROBOT_TASKS
 
 SLAB = [[0, 0, 0, 0, 0], [0, 0, 0, 0, 0], [0, 0, 0, 0, 0], [3, 3, 3, 3, 3], [3, 3, 3, 3, 3]]
 HOPPER = [[3, 3, 3, 3, 3], [3, 3, 3, 3, 3], [4, 4, 0, 4, 4], [4, 4, 0, 4, 4], [4, 4, 0, 4, 4]]
+RIGID_FOOTED_HOPPER = [[3, 3, 3, 3, 3], [3, 3, 3, 3, 3], [4, 4, 0, 4, 4], [4, 4, 0, 4, 4], [1, 4, 0, 4, 1]]
+"""Pusher: the hopper with a rigid outer foot on each leg. With amplitudes capped at 1.5 it pushed
+farther than the hopper (return 11.5 against 9.8 after several refinements); with the nearly
+square waves :data:`AMPLITUDE_MAX` now allows, the plain hopper reached the goal and won."""
 INCHWORM = [[3, 3, 3, 3, 3], [4, 4, 4, 4, 4], [4, 4, 4, 4, 4], [4, 4, 4, 4, 4], [3, 3, 3, 3, 3]]
 """Climber: the top and bottom rows grip the pipe's walls in turn while the rows between stretch."""
 CANDIDATE_DESIGNS: dict[str, list[list[list[int]]]] = {
@@ -40,7 +48,7 @@ CANDIDATE_DESIGNS: dict[str, list[list[list[int]]]] = {
     "UpStepper-v0": [HOPPER, SLAB],
     "Catcher-v0": [SLAB, [[0, 0, 0, 0, 0], [0, 0, 0, 0, 0], [1, 2, 2, 2, 1], [3, 3, 3, 3, 3], [3, 3, 3, 3, 3]]],
     "Carrier-v0": [HOPPER, [[1, 1, 1, 1, 1], [3, 3, 3, 3, 3], [3, 3, 3, 3, 3], [3, 3, 3, 3, 3], [3, 3, 3, 3, 3]]],
-    "Pusher-v0": [HOPPER, SLAB],
+    "Pusher-v0": [RIGID_FOOTED_HOPPER, HOPPER],
 }
 """Hand-made designs tried for each task (5 x 5, row 0 on top)."""
 CLAIMS: dict[str, str] = {
@@ -58,6 +66,18 @@ REFINE_STEP = 0.3
 """CMA-ES step size when refining a recorded gait (``--refine``)."""
 TUNING_SEEDS: dict[str, tuple[int, ...]] = {"Catcher-v0": tuple(range(8))}
 """Reset seeds the return is averaged over (default (0,)); Catcher's offset is random."""
+CENTRE_BOUNDS = (-4.0, 6.2)
+"""Range searched for a gait's centre. It reaches beyond the action range [0.6, 1.6]: with an
+amplitude above the range the wave saturates, and a centre outside the range then sets its duty
+cycle (the share of each period spent at the top or bottom command)."""
+AMPLITUDE_MAX = 10.0
+"""Largest amplitude searched: at 10 the wave spends all but a few per cent of each period at the
+ends of the action range (a nearly square wave; the Pusher's gait has 6.1)."""
+ARRIVAL_WEIGHT = 0.02
+"""Tuning score added per control step left when an episode ends at the task's goal. The return
+alone does not care when the goal is reached (the episode then ends); this rewards arriving early,
+which leaves a margin for a gait that reaches a goal only near the time limit (the pushing hopper's
+chaotic dynamics move its final position by a few hundredths for a change of 1e-6 in a phase)."""
 MARGIN = 0.8
 """An example's recorded ``min_return`` is this fraction of the return it reached (a margin
 for floating-point differences between machines)."""
@@ -66,19 +86,31 @@ for floating-point differences between machines)."""
 def _gait(x: np.ndarray) -> PeriodicGait:
     return PeriodicGait(
         period=float(np.clip(10.0 * x[0], 3.0, 60.0)),
-        centre=float(np.clip(x[1], 0.6, 1.6)),
-        amplitude=float(np.clip(x[2], 0.0, 1.5)),
+        centre=float(np.clip(x[1], *CENTRE_BOUNDS)),
+        amplitude=float(np.clip(x[2], 0.0, AMPLITUDE_MAX)),
         phases=tuple(float(p % (2 * math.pi)) for p in x[3:]),
     )
+
+
+def _score(example: Example, gait: PeriodicGait, seeds: Sequence[int], env: gymnasium.Env) -> float:
+    """The tuning score of ``gait``: the mean over ``seeds`` of the episode return plus
+    :data:`ARRIVAL_WEIGHT` x the control steps left when the episode ends at the goal."""
+    limit = env.unwrapped.max_episode_steps
+    scores = []
+    for seed in seeds:
+        outcome = play(example, gait, seed, env)
+        scores.append(outcome.episode_return + (ARRIVAL_WEIGHT * (limit - outcome.length) if outcome.goal_reached else 0.0))
+    return float(np.mean(scores))
 
 
 def tune(
     task: str, design: np.ndarray, generations: int, seed: int = 0, start: PeriodicGait | None = None
 ) -> tuple[PeriodicGait, float]:
-    """The best gait CMA-ES finds for ``design`` on ``task`` and its mean return.
+    """The best gait CMA-ES finds for ``design`` on ``task`` and its tuning score (:func:`_score`).
 
     Without ``start`` the search starts from a travelling wave with step size
-    :data:`INITIAL_STEP`; from ``start`` (a gait for the same design) with :data:`REFINE_STEP`.
+    :data:`INITIAL_STEP`; from ``start`` (a gait for the same design) with :data:`REFINE_STEP`,
+    and ``start`` itself is returned if no candidate beats it.
     """
     if start is None:
         columns = np.nonzero(np.isin(design, ACTUATORS))[1]
@@ -91,15 +123,17 @@ def tune(
     seeds = TUNING_SEEDS.get(task, (0,))
     example = Example(task, design, _gait(x0), "", 0.0)
     env = ROBOT_TASKS[task].make_env(design)
-    best: tuple[float, np.ndarray] = (-math.inf, x0)
+    best: tuple[float, PeriodicGait] = (-math.inf, _gait(x0))
+    if start is not None:
+        best = (_score(example, start, seeds, env), start)
     for _ in range(generations):
         candidates = strategy.ask()
-        returns = [np.mean([play(example, _gait(x), s, env).episode_return for s in seeds]) for x in candidates]
-        strategy.tell(candidates, [-r for r in returns])
-        i = int(np.argmax(returns))
-        if returns[i] > best[0]:
-            best = (float(returns[i]), np.asarray(candidates[i]))
-    return _gait(best[1]), best[0]
+        scores = [_score(example, _gait(x), seeds, env) for x in candidates]
+        strategy.tell(candidates, [-score for score in scores])
+        i = int(np.argmax(scores))
+        if scores[i] > best[0]:
+            best = (scores[i], _gait(candidates[i]))
+    return best[1], best[0]
 
 
 def main(argv: Sequence[str] | None = None) -> int:
@@ -109,6 +143,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     parser.add_argument("--generations", type=int, default=30)
     parser.add_argument("--out", type=Path, default=EXAMPLES_FILE)
     parser.add_argument("--refine", action="store_true", help="refine the gait recorded in --out instead of searching afresh")
+    parser.add_argument("--seed", type=int, default=0, help="CMA-ES seed (default 0)")
     args = parser.parse_args(argv)
     entries = {e["task"]: e for e in json.loads(args.out.read_text())} if args.out.exists() else {}
     for task in args.task:
@@ -119,9 +154,9 @@ def main(argv: Sequence[str] | None = None) -> int:
         else:
             candidates = [(np.array(rows), None) for rows in CANDIDATE_DESIGNS[task]]
         for design, start in candidates:
-            gait, score = tune(task, design, args.generations, start=start)
+            gait, score = tune(task, design, args.generations, seed=args.seed, start=start)
             results.append((score, design, gait))
-            print(f"{task} {design.reshape(-1).tolist()}: mean return {score:.3f}", flush=True)
+            print(f"{task} {design.reshape(-1).tolist()}: tuning score {score:.3f}", flush=True)
         score, design, gait = max(results, key=lambda r: r[0])
         example = Example(task, design, gait, CLAIMS[task], 0.0)
         outcome = play(example)

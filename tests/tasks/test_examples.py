@@ -35,14 +35,6 @@ def test_walker_reaches_its_goal(examples) -> None:
     assert outcome.goal_reached and outcome.robot_com[0] > 9.9
 
 
-@pytest.mark.xfail(
-    strict=True,
-    reason=(
-        "not reached on the current physics: the best pusher found (the Walker's hopper, tuned gait) "
-        "ends at robot x 8.0 with the package at 8.6 after 500 steps (return 9.56); the fastest "
-        "walker needs 489 of 500 steps to reach x 9.9 without a package"
-    ),
-)
 def test_pusher_reaches_its_goal(examples) -> None:
     outcome = play(examples["Pusher-v0"])
     assert outcome.goal_reached and outcome.package_com[0] > outcome.robot_com[0]
