@@ -3,6 +3,8 @@
 The main CLI (``morphbench.cli``) calls :func:`register_commands` with its subparsers; each
 command's ``func`` takes the parsed arguments and returns the exit code: 0 on success, 2 when a
 store is refused (missing, malformed or hostile, or two stores conflict) or an option is bad.
+The analysis and plotting modules (scipy, matplotlib) are imported when a command runs, not
+when the parser is built, so that every other ``bench`` command starts without them.
 """
 
 from __future__ import annotations
@@ -12,13 +14,20 @@ import sys
 from collections.abc import Callable
 from pathlib import Path
 
-from morphbench.leaderboard.loading import load_stores
-from morphbench.leaderboard.metrics import CONFIDENCE, DIVERSITY_TOP_PERCENTS, REACH_FRACTIONS
-from morphbench.leaderboard.plots import FIGURE_FORMATS, SUPPORTED_FIGURE_FORMATS
-from morphbench.leaderboard.report import ReportOptions, build_report
-from morphbench.leaderboard.site import build_site
-from morphbench.leaderboard.statistics import ALPHA
+from typing import TYPE_CHECKING
+
+from morphbench.leaderboard.defaults import (
+    ALPHA,
+    CONFIDENCE,
+    DIVERSITY_TOP_PERCENTS,
+    FIGURE_FORMATS,
+    REACH_FRACTIONS,
+    SUPPORTED_FIGURE_FORMATS,
+)
 from morphbench.store import StoreError
+
+if TYPE_CHECKING:
+    from morphbench.leaderboard.report import ReportOptions
 
 EXIT_OK = 0
 EXIT_REFUSED = 2
@@ -60,6 +69,8 @@ def _add_options(parser: argparse.ArgumentParser) -> None:
 
 
 def _options(args: argparse.Namespace) -> ReportOptions:
+    from morphbench.leaderboard.report import ReportOptions
+
     return ReportOptions(fractions=tuple(args.fractions), top_percents=tuple(args.top_percent), alpha=args.alpha,
                          confidence=args.confidence, figure_formats=tuple(args.formats),
                          tsne_methods=tuple(args.tsne))
@@ -81,6 +92,9 @@ def _command(name: str, action: Callable[[argparse.Namespace], str]) -> Callable
 
 
 def _report(args: argparse.Namespace) -> str:
+    from morphbench.leaderboard.loading import load_stores
+    from morphbench.leaderboard.report import build_report
+
     options = _options(args)
     dataset = load_stores(args.store)
     reports = build_report(dataset, args.out, options)
@@ -89,6 +103,9 @@ def _report(args: argparse.Namespace) -> str:
 
 
 def _leaderboard(args: argparse.Namespace) -> str:
+    from morphbench.leaderboard.loading import load_stores
+    from morphbench.leaderboard.site import build_site
+
     options = _options(args)
     dataset = load_stores(args.store)
     index = build_site(dataset, args.out, options)

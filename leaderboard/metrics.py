@@ -35,15 +35,9 @@ from dataclasses import dataclass, field
 import numpy as np
 from scipy import stats
 
+from morphbench.leaderboard.defaults import CONFIDENCE, DIVERSITY_TOP_PERCENTS, REACH_FRACTIONS
 from morphbench.leaderboard.loading import ComparisonKey, Dataset, Method, Run, TaskEvaluations
 
-CONFIDENCE = 0.95
-"""Level of the confidence band around the mean max-fitness curve (Student t over runs)."""
-DIVERSITY_TOP_PERCENTS: tuple[float, ...] = (10.0, 5.0)
-"""The paper's k for the top-k % pool of the diversity metric."""
-REACH_FRACTIONS: tuple[float, ...] = (0.5, 0.75, 0.9)
-"""Default fractions of the best known fitness for the evaluations-to-reach metric (1.0 is reached by
-the one run that found the best design, so it ranks little)."""
 BEST_DESIGNS_SHOWN = 4
 """Distinct best designs kept per method and task for the renders."""
 N_MATERIALS = 5

@@ -28,13 +28,11 @@ from matplotlib.figure import Figure
 from matplotlib.lines import Line2D
 from matplotlib.patches import Patch, Rectangle
 
+from morphbench.leaderboard.defaults import FIGURE_FORMATS
 from morphbench.leaderboard.metrics import KeyResult, TaskResult
 from morphbench.leaderboard.naming import plot_text
 from morphbench.leaderboard.statistics import CriticalDifference
 
-FIGURE_FORMATS: tuple[str, ...] = ("png", "svg")
-"""Default file formats of the paper figures."""
-SUPPORTED_FIGURE_FORMATS: tuple[str, ...] = ("png", "svg", "pdf")
 DPI = 150
 PANEL_SIZE = (4.2, 3.2)
 """Width and height (inches) of one task panel."""

@@ -24,18 +24,19 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 from morphbench.leaderboard import plots
-from morphbench.leaderboard.loading import ComparisonKey, Dataset
-from morphbench.leaderboard.metrics import (
+from morphbench.leaderboard.defaults import (
+    ALPHA,
     CONFIDENCE,
     DIVERSITY_TOP_PERCENTS,
+    FIGURE_FORMATS,
     REACH_FRACTIONS,
-    KeyResult,
-    analyse,
-    check_metric_options,
+    SUPPORTED_FIGURE_FORMATS,
 )
+from morphbench.leaderboard.loading import ComparisonKey, Dataset
+from morphbench.leaderboard.metrics import KeyResult, analyse, check_metric_options
 from morphbench.leaderboard.naming import file_stem
 from morphbench.leaderboard.pilot import PilotError, overlap_table, pilot_analysis, pilot_figure
-from morphbench.leaderboard.statistics import ALPHA, TESTED_METRICS, KeyStatistics, key_statistics
+from morphbench.leaderboard.statistics import TESTED_METRICS, KeyStatistics, key_statistics
 from morphbench.leaderboard.tables import (
     TABLE_FORMATS,
     Table,
@@ -71,7 +72,7 @@ class ReportOptions:
     top_percents: Sequence[float] = DIVERSITY_TOP_PERCENTS
     alpha: float = ALPHA
     confidence: float = CONFIDENCE
-    figure_formats: Sequence[str] = plots.FIGURE_FORMATS
+    figure_formats: Sequence[str] = FIGURE_FORMATS
     tsne_methods: Sequence[str] = ()
 
     def __post_init__(self) -> None:
@@ -80,9 +81,9 @@ class ReportOptions:
             raise ValueError(f"the significance level must be in (0, 1), got {self.alpha}")
         if not 0.0 < self.confidence < 1.0:
             raise ValueError(f"the confidence level must be in (0, 1), got {self.confidence}")
-        unknown = [f for f in self.figure_formats if f not in plots.SUPPORTED_FIGURE_FORMATS]
+        unknown = [f for f in self.figure_formats if f not in SUPPORTED_FIGURE_FORMATS]
         if unknown or not self.figure_formats:
-            raise ValueError(f"figure formats must be some of {', '.join(plots.SUPPORTED_FIGURE_FORMATS)}, "
+            raise ValueError(f"figure formats must be some of {', '.join(SUPPORTED_FIGURE_FORMATS)}, "
                              f"got {', '.join(self.figure_formats) or 'none'}")
 
 

@@ -23,10 +23,9 @@ from dataclasses import dataclass, field
 import numpy as np
 from scipy import stats
 
+from morphbench.leaderboard.defaults import ALPHA
 from morphbench.leaderboard.metrics import FINAL_BEST, MEDIAN_FITNESS, KeyResult
 
-ALPHA = 0.05
-"""Significance level of every test."""
 MIN_CD_METHODS = 3
 """The Friedman test compares at least three methods."""
 MIN_CD_TASKS = 3

@@ -23,9 +23,10 @@ from typing import Any
 
 import numpy as np
 
+from morphbench.leaderboard.defaults import ALPHA
 from morphbench.leaderboard.metrics import FINAL_BEST, MEDIAN_FITNESS, KeyResult, diversity_metric, reach_metric
 from morphbench.leaderboard.naming import file_stem
-from morphbench.leaderboard.statistics import ALPHA, KeyStatistics, significantly_worse, smallest_p
+from morphbench.leaderboard.statistics import KeyStatistics, significantly_worse, smallest_p
 
 TABLE_FORMATS: tuple[str, ...] = ("md", "csv", "tex", "html", "json")
 """Every format a table is written in."""

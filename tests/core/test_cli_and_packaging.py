@@ -76,3 +76,10 @@ def test_nothing_installs_as_a_top_level_sim_tasks_optimizers_benchmark_or_leade
     assert tops == {"morphbench", "morphbench-0.1.0.dist-info"}
     names = zipfile.ZipFile(wheel).namelist()
     assert "morphbench/optimizers/ga.py" in names and "morphbench/sim/__init__.py" in names
+
+
+def test_the_command_line_loads_without_the_analysis_and_plotting_stack() -> None:
+    probe = "import sys, morphbench.cli; print(sorted(m for m in ('matplotlib', 'sklearn', 'scipy.stats', 'torch') if m in sys.modules))"
+    done = subprocess.run([sys.executable, "-c", probe], capture_output=True, text=True, timeout=120)
+    assert done.returncode == 0, done.stderr
+    assert done.stdout.strip() == "[]"  # bench report / leaderboard import them when they run
