@@ -33,6 +33,16 @@ def _timed_round(play, reset) -> float:  # type: ignore[no-untyped-def]
     return timeit.timeit(play, setup=reset, number=1)
 
 
+def _player(step, actions: np.ndarray):  # type: ignore[no-untyped-def]
+    """One round: ``step`` (an environment's or a simulator's) called with each row of ``actions``."""
+
+    def play() -> None:
+        for action in actions:
+            step(action)
+
+    return play
+
+
 def _actions() -> np.ndarray:
     return np.random.default_rng(0).uniform(0.6, 1.6, (STEPS, 22)).astype(np.float32)
 
@@ -46,17 +56,9 @@ def test_env_steps_per_second(benchmark, name: str) -> None:
         env.reset(seed=0)
         return (), {}
 
-    def play() -> None:
-        step = env.step
-        for action in actions:
-            step(action)
-
+    play = _player(env.step, actions)
     sim = Simulation(env.unwrapped.sim.world)
-
-    def play_raw() -> None:
-        step = sim.step
-        for action in actions:
-            step(action)
+    play_raw = _player(sim.step, actions)
 
     benchmark.group = name
     benchmark.name = f"env-{name}"
@@ -78,14 +80,9 @@ def test_raw_simulator_steps_per_second(benchmark, name: str) -> None:
         sim.reset()
         return (), {}
 
-    def play() -> None:
-        step = sim.step
-        for action in actions:
-            step(action)
-
     benchmark.group = name
     benchmark.name = f"sim-{name}"
-    benchmark.pedantic(play, setup=setup, rounds=ROUNDS, iterations=1)
+    benchmark.pedantic(_player(sim.step, actions), setup=setup, rounds=ROUNDS, iterations=1)
     benchmark.extra_info["steps_per_second"] = STEPS / benchmark.stats.stats.mean
 
 
@@ -96,7 +93,7 @@ def test_gymnasium_layer_cost_per_step(benchmark, name: str) -> None:
     env = ROBOT_TASKS[name].make_env(BIPED)
     actions = _actions()
     raw = Simulation(env.unwrapped.sim.world)
-    raw_round = min(timeit.repeat(lambda: [raw.step(a) for a in actions], setup=raw.reset, number=1, repeat=ROUNDS))
+    raw_round = min(_timed_round(_player(raw.step, actions), raw.reset) for _ in range(ROUNDS))
     env.reset(seed=0)
     for action in actions[:20]:
         env.step(action)
@@ -104,13 +101,8 @@ def test_gymnasium_layer_cost_per_step(benchmark, name: str) -> None:
     # environment's own work is all that remains
     env.unwrapped.sim.step = lambda actions: None
 
-    def play() -> None:
-        step = env.step
-        for action in actions:
-            step(action)
-
     benchmark.group = name
     benchmark.name = f"layer-{name}"
-    benchmark.pedantic(play, rounds=ROUNDS * 4, iterations=1)
+    benchmark.pedantic(_player(env.step, actions), rounds=ROUNDS * 4, iterations=1)
     benchmark.extra_info["microseconds_per_step"] = 1e6 * benchmark.stats.stats.min / STEPS
     benchmark.extra_info["percent_of_raw_step"] = 100 * benchmark.stats.stats.min / raw_round
