@@ -27,7 +27,7 @@ from morphbench.design import DesignSpace
 from morphbench.protocols.ppo import PPOProtocol
 from morphbench.protocols.sine import SineProtocol
 from morphbench.protocols.sine_es import SineESProtocol
-from morphbench.registry import TASKS, RegistryError
+from morphbench.registry import TASKS
 
 TASK_NAMES = ("Walker-v0", "Catcher-v0")
 PPO_STEPS = 16 * 512
@@ -36,14 +36,6 @@ episode weigh little."""
 SEED = 1234
 ROUNDS = 3
 """Rounds of the PPO benchmark (each the same deterministic work)."""
-
-
-def robot_task(name: str):
-    """The registered robot task ``name``; skips the benchmark while it is not available."""
-    try:
-        return TASKS.get(name)
-    except RegistryError as error:
-        pytest.skip(f"{name} is not available: {error}")
 
 
 @pytest.fixture(scope="module")
@@ -62,7 +54,7 @@ PROTOCOLS = {
 @pytest.mark.parametrize("protocol", list(PROTOCOLS))
 @pytest.mark.parametrize("task_name", TASK_NAMES)
 def test_seconds_per_evaluation(benchmark, task_name, protocol, design):
-    task = robot_task(task_name)
+    task = TASKS.get(task_name)
     instance = PROTOCOLS[protocol]()
     rounds = 5 if protocol == "sine" else 1
     evaluation = benchmark.pedantic(instance.evaluate, args=(task, design, SEED), rounds=rounds, iterations=1)
@@ -114,7 +106,7 @@ def test_ppo_against_its_environment(benchmark, task_name, design):
     (target at most 1), ``env_steps_per_second`` the environments' own rate inside PPO and
     ``ppo_steps_per_second`` the rate PPO achieves.
     """
-    task = TimedTask(robot_task(task_name))
+    task = TimedTask(TASKS.get(task_name))
     protocol = PPOProtocol(steps=PPO_STEPS, eval_interval=PPO_STEPS)
     protocol.evaluate(task, design, SEED)  # warm-up: torch's first calls in a process are slow
     task.seconds = 0.0

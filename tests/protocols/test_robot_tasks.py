@@ -10,25 +10,17 @@ from morphbench.protocols._rollout import run_episode
 from morphbench.protocols.ppo import PPOProtocol
 from morphbench.protocols.sine import SineProtocol
 from morphbench.protocols.sine_es import SineESProtocol
-from morphbench.registry import TASKS, RegistryError
-
-
-def robot_task(name: str):
-    """The registered robot task; skips while it is not available."""
-    try:
-        return TASKS.get(name)
-    except RegistryError as error:
-        pytest.skip(f"{name} is not available: {error}")
+from morphbench.registry import TASKS
 
 
 @pytest.fixture(scope="module")
 def walker():
-    return robot_task("Walker-v0")
+    return TASKS.get("Walker-v0")
 
 
 @pytest.fixture(scope="module")
 def catcher():
-    return robot_task("Catcher-v0")
+    return TASKS.get("Catcher-v0")
 
 
 @pytest.fixture(scope="module")
