@@ -1,13 +1,14 @@
 """The machinery every task environment shares: world, simulator, spaces, stepping, rendering.
 
 A task is a subclass of :class:`VoxelEnv` that names its world file, its episode length and the
-components of its observation (:attr:`VoxelEnv.observation_layout`) and implements three methods: :meth:`VoxelEnv._track` (remember what the next reward compares
-against, e.g. the centre of mass, at reset), :meth:`VoxelEnv._score` (the reward of the step just
-taken and whether the task ended it; it updates what is tracked) and :meth:`VoxelEnv._observe`
-(the observation of the current state, written into the views of :attr:`VoxelEnv._parts`).
-The base class reads the simulator's state once per
-step for them (:meth:`VoxelEnv._read`: the robot's points, every body's COM and COM velocity,
-and the orientation of the bodies the task names in :attr:`VoxelEnv.oriented_bodies`).
+components of its observation (:attr:`VoxelEnv.observation_layout`) and implements three
+methods: :meth:`VoxelEnv._track` (remember what the next reward compares against, e.g. the
+centre of mass, at reset), :meth:`VoxelEnv._score` (the reward of the step just taken and
+whether the task ended it; it updates what is tracked) and :meth:`VoxelEnv._observe` (the
+observation of the current state, written into the views of :attr:`VoxelEnv._parts`). The base
+class reads the simulator's state once per step for them (:meth:`VoxelEnv._read`: the robot's
+points, every body's COM and COM velocity, and the orientation of the bodies the task names in
+:attr:`VoxelEnv.oriented_bodies`).
 
 What the base class does for every task:
 
@@ -167,13 +168,13 @@ class VoxelEnv(gymnasium.Env[np.ndarray, np.ndarray]):
         the sums its orientation is computed from."""
         names = self.sim.body_names
         counts = [self.sim.n_points(name) for name in names]
-        starts = dict(zip(names, np.cumsum([0, *counts[:-1]]).tolist()))
+        points = {name: slice(start, start + count) for name, start, count in zip(names, np.cumsum([0, *counts[:-1]]).tolist(), counts)}
         rows = np.zeros((len(names) + 2 * len(self.oriented_bodies), sum(counts)))
         for row, (name, count) in enumerate(zip(names, counts)):
-            rows[row, starts[name] : starts[name] + count] = 1.0 / count
+            rows[row, points[name]] = 1.0 / count
         for number, name in enumerate(self.oriented_bodies):
             row = len(names) + 2 * number
-            rows[row : row + 2, starts[name] : starts[name] + self.sim.n_points(name)] = self.sim.orientation_reference(name)
+            rows[row : row + 2, points[name]] = self.sim.orientation_reference(name)
         return rows
 
     @classmethod
