@@ -69,9 +69,11 @@ class EpisodeEndVectorEnv(VectorEnv):
         infos: dict[str, Any] = {}
         if ended:
             final: dict[str, Any] = {}
+            mask = np.zeros(self.num_envs, np.bool_)
             for k, info in ended:
                 final = self._add_info(final, info, k)
-            infos = {"final_info": final, "_final_info": np.isin(np.arange(self.num_envs), [k for k, _ in ended])}
+                mask[k] = True
+            infos = {"final_info": final, "_final_info": mask}
         return self._observations, self._rewards, self._terminations, self._truncations, infos
 
     def close_extras(self, **kwargs: Any) -> None:
