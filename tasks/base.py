@@ -1,14 +1,15 @@
 """The machinery every task environment shares: world, simulator, spaces, stepping, rendering.
 
 A task is a subclass of :class:`VoxelEnv` that names its world file, its episode length and the
-components of its observation (:attr:`VoxelEnv.observation_layout`) and implements three
-methods: :meth:`VoxelEnv._track` (remember what the next reward compares against, e.g. the
-centre of mass, at reset), :meth:`VoxelEnv._score` (the reward of the step just taken and
-whether the task ended it; it updates what is tracked) and :meth:`VoxelEnv._observe` (the
-observation of the current state, written into the views of :attr:`VoxelEnv._parts`). The base
-class reads the simulator's state once per step for them (:meth:`VoxelEnv._read`: the robot's
-points, every body's COM and COM velocity, and the orientation of the bodies the task names in
-:attr:`VoxelEnv.oriented_bodies`).
+components of its observation (:attr:`VoxelEnv.observation_layout`, from
+:mod:`morphbench.tasks.observations`) and implements two methods: :meth:`VoxelEnv._track`
+(remember what the next reward compares against, e.g. the centre of mass, at reset) and
+:meth:`VoxelEnv._score` (the reward of the step just taken and whether the task ended it; it
+updates what is tracked); a task with :class:`~morphbench.tasks.observations.Computed`
+components also implements :meth:`VoxelEnv._write_computed`. The base class reads the
+simulator's state once per step for them (:meth:`VoxelEnv._read`: every body's COM and COM
+velocity in :attr:`VoxelEnv._coms`, the orientations the observation has in
+:attr:`VoxelEnv._orientations`) and assembles the observation.
 
 What the base class does for every task:
 
@@ -37,6 +38,7 @@ than gymnasium's ``TimeLimit`` wrapper (about 2 us a step, a few per cent of a s
 from __future__ import annotations
 
 from abc import abstractmethod
+from operator import itemgetter
 from pathlib import Path
 from typing import Any, ClassVar, SupportsFloat
 
@@ -45,7 +47,8 @@ import numpy as np
 from gymnasium import spaces
 
 from morphbench.design import DesignSpace, InvalidDesignError
-from morphbench.sim import CONTROL_DT, VOXEL, Simulation, rotation_from_products
+from morphbench.sim import CONTROL_DT, VOXEL, Simulation
+from morphbench.tasks.observations import Component, ObservationAssembler
 from morphbench.tasks.render import CELL_PIXELS, Renderer
 from morphbench.tasks.worlds import ROBOT, WorldSpec, load_world, read_world
 
@@ -55,9 +58,8 @@ ACTION_HIGH = 1.6
 """Largest actuator command."""
 UNSTABLE_PENALTY = -3.0
 """Reward of the step on which the simulator became unstable (Evolution Gym's penalty)."""
-RELPOS = "relpos"
-"""The observation component every task has: the robot's points relative to a centre of mass,
-all x then all y, ``2 x n_points`` entries (Evolution Gym's ``relpos``)."""
+_HEIGHT = itemgetter(1)
+"""The y of a body's ``[x, y, vx, vy]`` in :attr:`VoxelEnv._coms`."""
 
 
 def design_problem(design: object) -> str | None:
@@ -114,11 +116,16 @@ class VoxelEnv(gymnasium.Env[np.ndarray, np.ndarray]):
     """A world file anywhere (third-party tasks); when set it is used instead of :attr:`world_name`."""
     max_episode_steps: ClassVar[int]
     """Episode length (time limit) in control steps."""
-    observation_layout: ClassVar[tuple[tuple[str, int | None], ...]]
-    """The observation's components in order, as ``(name, size)``; the size of :data:`RELPOS`
-    is ``None`` (it is ``2 x`` the robot's points). See :attr:`observation_slices`."""
-    oriented_bodies: ClassVar[tuple[str, ...]] = ()
-    """Bodies whose orientation :meth:`_read` measures at every step (into :attr:`_orientations`)."""
+    observation_layout: ClassVar[tuple[Component, ...]]
+    """The observation's components in order (:mod:`morphbench.tasks.observations`); see
+    :attr:`observation_slices`."""
+    _coms: list[list[float]]
+    """Every body's COM as of the last reset or step, ``[x, y, vx, vy]`` (world units and world
+    units per second) as Python floats, bodies in world order (the robot first); new lists at
+    every step."""
+    _orientations: list[float]
+    """The orientation (radians) of each body with an
+    :class:`~morphbench.tasks.observations.Orientation` component, in layout order."""
 
     def __init__(self, body: np.ndarray, render_mode: str | None = None, cell_pixels: int = CELL_PIXELS) -> None:
         problem = design_problem(body)
@@ -137,45 +144,25 @@ class VoxelEnv(gymnasium.Env[np.ndarray, np.ndarray]):
         self.sim = self._simulation(self.offset)
         self._lowest = float(self.sim.terrain_cells()[:, 1].min()) * VOXEL
         self.n_points = self.sim.n_points(ROBOT)
-        self._n_bodies = len(self.sim.body_names)
-        self._measures = self._linear_measures()
         self.n_actuators = self.sim.n_actuators(ROBOT)
         self.action_space = spaces.Box(ACTION_LOW, ACTION_HIGH, (self.n_actuators,), np.float32)
-        sizes = [(name, 2 * self.n_points if size is None else size) for name, size in self.observation_layout]
-        ends = np.cumsum([size for _, size in sizes]).tolist()
-        self.observation_slices = {name: slice(end - size, end) for (name, size), end in zip(sizes, ends)}
+        try:
+            self._assembler = ObservationAssembler(self.observation_layout, self.sim)
+        except ValueError as error:
+            raise ValueError(f"{self.task_name}: {error}") from None
+        self.observation_slices = self._assembler.slices
         """Where each component of :attr:`observation_layout` lies in the observation, by name."""
-        self.observation_size = ends[-1]
+        self.observation_size = self._assembler.size
         self.observation_space = spaces.Box(-np.inf, np.inf, (self.observation_size,), np.float32)
-        self._buffer = np.zeros(self.observation_size)
-        self._parts = {name: self._buffer[where] for name, where in self.observation_slices.items()}
-        """Views of the observation being assembled (float64), by component; the relpos view is
-        ``(2, n_points)``. :meth:`_observe` writes them and returns :meth:`_finish_observation`."""
-        self._parts[RELPOS] = self._parts[RELPOS].reshape(2, self.n_points)
+        self._computed = self._assembler.computed
+        """Writable views of the :class:`~morphbench.tasks.observations.Computed` components,
+        by name: :meth:`_write_computed` fills them."""
         self._renderer = Renderer(self.sim, self.world.camera, cell_pixels) if render_mode == "rgb_array" else None
         self._observation = np.zeros(self.observation_space.shape, np.float32)
         self._goal_reached = False
         self._steps = 0
         self._read()
         self._track()
-
-    def _linear_measures(self) -> np.ndarray:
-        """The matrix that turns the simulator's state into what :meth:`_read` measures, in one
-        product with the ``(n_points_total, 4)`` state: row ``b`` averages body ``b``'s points
-        (bodies in world order, the robot first), giving its COM and COM velocity; then two rows
-        per body of :attr:`oriented_bodies`, its orientation reference
-        (:meth:`~morphbench.sim.Simulation.orientation_reference`) padded with zeros, giving
-        the sums its orientation is computed from."""
-        names = self.sim.body_names
-        counts = [self.sim.n_points(name) for name in names]
-        points = {name: slice(start, start + count) for name, start, count in zip(names, np.cumsum([0, *counts[:-1]]).tolist(), counts)}
-        rows = np.zeros((len(names) + 2 * len(self.oriented_bodies), sum(counts)))
-        for row, (name, count) in enumerate(zip(names, counts)):
-            rows[row, points[name]] = 1.0 / count
-        for number, name in enumerate(self.oriented_bodies):
-            row = len(names) + 2 * number
-            rows[row : row + 2, points[name]] = self.sim.orientation_reference(name)
-        return rows
 
     @classmethod
     def load_world(cls) -> WorldSpec:
@@ -221,29 +208,22 @@ class VoxelEnv(gymnasium.Env[np.ndarray, np.ndarray]):
         self._read()
         reward, terminated = self._score()
         self._observation = self._observe()
-        fell = min(y for _, y in self._com_list) < self._lowest
+        fell = min(map(_HEIGHT, self._coms)) < self._lowest
         terminated = terminated or fell
         truncated = not terminated and self._steps >= self.max_episode_steps
         info = {"unstable": False, "goal_reached": self._goal_reached, "fell_off": fell}
         return self._observation, reward, terminated, truncated, info
 
     def _read(self) -> None:
-        """Read the simulator's state once: the robot's points :attr:`_points` ``(n_points, 2)``,
-        every body's COM :attr:`_coms` and COM velocity :attr:`_com_velocities` ``(n_bodies, 2)``
-        (bodies in world order: the robot, then the objects), the COMs again as Python floats
-        :attr:`_com_list` (``[[x, y], ...]``, for cheap scalar arithmetic), and the orientation of
-        each of :attr:`oriented_bodies` in :attr:`_orientations` (radians, see
-        :meth:`~morphbench.sim.Simulation.orientation`). The arrays are read-only."""
-        state = self.sim.state()
-        self._points = state[: self.n_points, :2]
-        measured = self._measures.dot(state)  # ndarray.dot: half the call overhead of @ at this size
-        bodies = self._n_bodies
-        self._coms = measured[:bodies, :2]
-        self._com_velocities = measured[:bodies, 2:]
-        self._com_list = self._coms.tolist()
-        if self.oriented_bodies:
-            sums = iter(measured[bodies:, :2].tolist())  # two rows per body: (xx, xy), (yx, yy)
-            self._orientations = [rotation_from_products(*x_row, *y_row) for x_row, y_row in zip(sums, sums)]
+        """Read the simulator's state once: every body's COM into :attr:`_coms`, the observed
+        orientations into :attr:`_orientations`, and what the next observation is made of."""
+        self._coms, self._orientations = self._assembler.measure(self.sim.state())
+
+    def _observe(self) -> np.ndarray:
+        """The observation of the state last read (a new float32 array), after the task has
+        written its computed components."""
+        self._write_computed()
+        return self._assembler.observation()
 
     def render(self) -> np.ndarray | None:  # type: ignore[override]
         """The current frame, ``(height, width, 3)`` uint8, in ``rgb_array`` mode; else None."""
@@ -252,15 +232,6 @@ class VoxelEnv(gymnasium.Env[np.ndarray, np.ndarray]):
         return self._renderer.frame()
 
     # ------------------------------------------------------------------ task hooks
-    def _write_relpos(self, com: np.ndarray) -> None:
-        """Write relpos, the robot's points minus ``com`` ``(2,)`` (all x then all y), into
-        the observation being assembled."""
-        np.subtract(self._points.T, com[:, None], out=self._parts[RELPOS])
-
-    def _finish_observation(self) -> np.ndarray:
-        """The observation assembled in :attr:`_parts`, as a new float32 array."""
-        return self._buffer.astype(np.float32)
-
     def _goal(self, reached: bool, bonus: float) -> tuple[float, bool]:
         """The goal bonus and termination: ``bonus`` the first time ``reached`` holds, once."""
         if reached and not self._goal_reached:
@@ -273,10 +244,9 @@ class VoxelEnv(gymnasium.Env[np.ndarray, np.ndarray]):
         """Remember what the first step's reward compares against (called at reset, after
         :meth:`_read`)."""
 
-    @abstractmethod
-    def _observe(self) -> np.ndarray:
-        """The observation of the current state, ``observation_space.shape`` float32: write every
-        view of :attr:`_parts` (relpos with :meth:`_write_relpos`), return :meth:`_finish_observation`."""
+    def _write_computed(self) -> None:
+        """Write every :class:`~morphbench.tasks.observations.Computed` component of the state
+        last read into its view in :attr:`_computed` (tasks without any have nothing to do)."""
 
     @abstractmethod
     def _score(self) -> tuple[float, bool]:

@@ -6,7 +6,6 @@ All quantities are world units (a voxel is 0.1) and world units per second.
 from __future__ import annotations
 
 import math
-from collections.abc import Sequence
 
 import numpy as np
 
@@ -40,20 +39,23 @@ class FloorSensor:
         self.sight = int(sight)
         self.cap = float(cap)
         # surfaces of the terrain's columns, padded with "no terrain" far enough either side that
-        # a window almost always is a plain slice (the fast path of :meth:`heights`)
+        # a window almost always is one of :attr:`_windows` (the fast path of :meth:`heights`)
         self._first_column = int(cells[:, 0].min()) - _PADDING
         width = int(cells[:, 0].max()) - self._first_column + 1 + _PADDING
         tops = np.full(width, -np.inf)
         np.maximum.at(tops, cells[:, 0] - self._first_column, (cells[:, 1] + 1) * VOXEL)
         self._tops = tops
-        self._window = np.arange(-self.sight, self.sight + 1)
-        self._last_start = len(tops) - len(self._window)
-        self._caps = np.full(len(self._window), self.cap)  # an array operand: cheaper than a scalar
+        self._offsets = np.arange(-self.sight, self.sight + 1)
+        size = len(self._offsets)
+        self._windows = [tops[start : start + size] for start in range(len(tops) - size + 1)]
+        """Every run of ``2 sight + 1`` consecutive surfaces, by its first column (less
+        :attr:`_first_column`): a list lookup is cheaper than slicing."""
+        self._caps = np.full(size, self.cap)  # an array operand: cheaper than a scalar
 
     @property
     def size(self) -> int:
         """Number of heights read (``2 sight + 1``)."""
-        return len(self._window)
+        return len(self._offsets)
 
     def surface(self, columns: np.ndarray) -> np.ndarray:
         """Surface height of each world column (``-inf`` where there is no terrain)."""
@@ -61,21 +63,21 @@ class FloorSensor:
         inside = (index >= 0) & (index < len(self._tops))
         return np.where(inside, self._tops[np.clip(index, 0, len(self._tops) - 1)], -np.inf)
 
-    def heights(self, point: Sequence[float], out: np.ndarray | None = None) -> np.ndarray:
-        """``min(point_y - surface, cap)`` for the columns ``col(point_x) - sight .. + sight``.
+    def heights(self, x: float, y: float, out: np.ndarray | None = None) -> np.ndarray:
+        """``min(y - surface, cap)`` for the columns ``col(x) - sight .. col(x) + sight``.
 
         Args:
-            point: world position ``(x, y)`` (floats are fastest).
-            out: optional ``(2 sight + 1,)`` array to write into.
+            x, y: world position of the point (Python floats are fastest).
+            out: optional ``(2 sight + 1,)`` float64 array to write into.
 
         Returns:
             ``(2 sight + 1,)`` heights in world units, left to right; negative where the terrain
             surface is above the point.
         """
-        x, y = point
         start = math.floor(x / VOXEL) - self.sight - self._first_column
-        if 0 <= start <= self._last_start:
-            surface = self._tops[start : start + len(self._window)]
+        if 0 <= start < len(self._windows):
+            surface = self._windows[start]
         else:
-            surface = self.surface(start + self._first_column + self.sight + self._window)
-        return np.minimum(y - surface, self._caps, out=out)
+            surface = self.surface(start + self._first_column + self.sight + self._offsets)
+        out = np.subtract(y, surface, out=out)
+        return np.minimum(out, self._caps, out=out)

@@ -18,37 +18,27 @@ from __future__ import annotations
 import math
 from typing import ClassVar
 
-import numpy as np
-
-from morphbench.tasks.base import RELPOS, VoxelEnv
+from morphbench.tasks.base import VoxelEnv
 from morphbench.tasks.features import FLOOR_SIGHT, FloorSensor
-from morphbench.tasks.worlds import ROBOT
+from morphbench.tasks.observations import COMVelocity, Component, Computed, Orientation, RelativePositions
 
 
 class _CentreOfMassTask(VoxelEnv):
     """Shared by the locomotion tasks: tracks the robot's COM between steps."""
 
-    _com: np.ndarray
-    """The robot's COM as of the last reset or step."""
-    _com_xy: list[float]
-    """The same as two Python floats (cheaper arithmetic)."""
+    observation_layout: ClassVar[tuple[Component, ...]] = (COMVelocity(), RelativePositions())
+    _x: float
+    """The robot's COM x as of the last reset or step (likewise ``_y``)."""
+    _y: float
 
     def _track(self) -> None:
-        self._com = self._coms[0]
-        self._com_xy = self._com_list[0]
+        self._x, self._y = self._coms[0][:2]
 
     def _moved(self) -> tuple[float, float]:
         """The change ``(dx, dy)`` of the robot's COM over the step just taken; tracks the new COM."""
-        (x0, y0), self._com = self._com_xy, self._coms[0]
-        self._com_xy = x, y = self._com_list[0]
-        return x - x0, y - y0
-
-    observation_layout: ClassVar[tuple[tuple[str, int | None], ...]] = (("velocity", 2), (RELPOS, None))
-
-    def _observe(self) -> np.ndarray:
-        self._parts["velocity"][...] = self._com_velocities[0]
-        self._write_relpos(self._com)
-        return self._finish_observation()
+        x0, y0 = self._x, self._y
+        self._x, self._y, _, _ = self._coms[0]
+        return self._x - x0, self._y - y0
 
 
 class WalkerEnv(_CentreOfMassTask):
@@ -63,7 +53,7 @@ class WalkerEnv(_CentreOfMassTask):
 
     def _score(self) -> tuple[float, bool]:
         dx, _ = self._moved()
-        bonus, done = self._goal(self._com_xy[0] > self.goal_x, self.goal_bonus)
+        bonus, done = self._goal(self._x > self.goal_x, self.goal_bonus)
         return dx + bonus, done
 
 
@@ -79,7 +69,7 @@ class ClimberEnv(_CentreOfMassTask):
 
     def _score(self) -> tuple[float, bool]:
         _, dy = self._moved()
-        bonus, done = self._goal(self._com_xy[1] > self.goal_y, self.goal_bonus)
+        bonus, done = self._goal(self._y > self.goal_y, self.goal_bonus)
         return dy + bonus, done
 
 
@@ -95,11 +85,11 @@ class UpStepperEnv(_CentreOfMassTask):
     task_name: ClassVar[str] = "UpStepper-v0"
     world_name: ClassVar[str] = "upstepper"
     max_episode_steps: ClassVar[int] = 600
-    observation_layout: ClassVar[tuple[tuple[str, int | None], ...]] = (
-        ("velocity", 2),
-        ("orientation", 1),
-        (RELPOS, None),
-        ("terrain", 2 * FLOOR_SIGHT + 1),
+    observation_layout: ClassVar[tuple[Component, ...]] = (
+        COMVelocity(),
+        Orientation("orientation"),
+        RelativePositions(),
+        Computed("terrain", 2 * FLOOR_SIGHT + 1),
     )
     goal_x: ClassVar[float] = 6.9
     goal_bonus: ClassVar[float] = 2.0
@@ -107,7 +97,6 @@ class UpStepperEnv(_CentreOfMassTask):
     """An orientation inside this closed range (radians) means the robot has tipped over:
     rotated more than 75 degrees either way."""
     tip_penalty: ClassVar[float] = -3.0
-    oriented_bodies: ClassVar[tuple[str, ...]] = (ROBOT,)
 
     def __init__(self, *args, **kwargs) -> None:  # type: ignore[no-untyped-def]
         super().__init__(*args, **kwargs)
@@ -117,17 +106,12 @@ class UpStepperEnv(_CentreOfMassTask):
         """True when the robot's orientation (as of the last reset or step) is in :attr:`tipped_range`."""
         return self.tipped_range[0] <= self._orientations[0] <= self.tipped_range[1]
 
-    def _observe(self) -> np.ndarray:
-        parts = self._parts
-        parts["velocity"][...] = self._com_velocities[0]
-        parts["orientation"][0] = self._orientations[0]
-        self._write_relpos(self._com)
-        self.floor.heights(self._com_xy, parts["terrain"])
-        return self._finish_observation()
+    def _write_computed(self) -> None:
+        self.floor.heights(self._x, self._y, self._computed["terrain"])
 
     def _score(self) -> tuple[float, bool]:
         dx, _ = self._moved()
         if self.tipped():
             return dx + self.tip_penalty, True
-        bonus, done = self._goal(self._com_xy[0] > self.goal_x, self.goal_bonus)
+        bonus, done = self._goal(self._x > self.goal_x, self.goal_bonus)
         return dx + bonus, done

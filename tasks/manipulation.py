@@ -29,15 +29,16 @@ from __future__ import annotations
 import math
 from typing import ClassVar
 
-import numpy as np
-
-from morphbench.tasks.base import RELPOS, VoxelEnv
+from morphbench.tasks.base import VoxelEnv
+from morphbench.tasks.observations import COMOffset, COMVelocity, Component, Orientation, RelativePositions
 
 PACKAGE = "package"
 """Name of the package body in the manipulation worlds."""
 DROP_WEIGHT = 10.0
 """Weight of the package's dy in the drop penalty, as in Evolution Gym."""
-CARRY_LAYOUT: tuple[tuple[str, int | None], ...] = (("velocity", 2), ("package_offset", 2), ("package_velocity", 2), (RELPOS, None))
+PACKAGE_OFFSET = COMOffset("package_offset", PACKAGE)
+PACKAGE_VELOCITY = COMVelocity("package_velocity", PACKAGE)
+CARRY_LAYOUT: tuple[Component, ...] = (COMVelocity(), PACKAGE_OFFSET, PACKAGE_VELOCITY, RelativePositions())
 """Observation of Carrier-v0 and Pusher-v0: robot COM velocity, package - robot COM, package COM velocity, relpos."""
 
 
@@ -46,21 +47,18 @@ class _PackageTask(VoxelEnv):
 
     drop_height: ClassVar[float]
     """Below this package COM height (world units), 10 x package dy is added to the reward."""
-    _robot: np.ndarray
-    """The robot's COM as of the last reset or step (likewise the package's)."""
-    _package: np.ndarray
     _positions: list[list[float]]
-    """The robot's and the package's COM as Python floats (``[[x, y], [x, y]]``)."""
+    """The robot's and the package's COM as of the last reset or step (``[[x, y, vx, vy], [x, y,
+    vx, vy]]``, Python floats)."""
 
     def _track(self) -> None:
-        self._robot, self._package = self._coms[0], self._coms[1]
-        self._positions = self._com_list
+        self._positions = self._coms
 
     def _advance(self) -> tuple[list[float], list[float], list[float], list[float]]:
-        """Robot and package COM ``(x, y)`` before and after the step just taken; tracks the new ones.
+        """Robot and package COM before and after the step just taken; tracks the new ones.
 
         Returns:
-            ``(robot_before, package_before, robot_now, package_now)`` as lists of two floats.
+            ``(robot_before, package_before, robot_now, package_now)``, each ``[x, y, vx, vy]``.
         """
         before = self._positions
         self._track()
@@ -72,17 +70,6 @@ class _PackageTask(VoxelEnv):
             return DROP_WEIGHT * (package_now[1] - package_before[1])
         return 0.0
 
-    def _observe(self) -> np.ndarray:
-        """Write every component of :attr:`observation_layout` this class knows; return the observation."""
-        parts = self._parts
-        parts["velocity"][...] = self._com_velocities[0]
-        np.subtract(self._package, self._robot, out=parts["package_offset"])
-        parts["package_velocity"][...] = self._com_velocities[1]
-        if "package_orientation" in parts:
-            parts["package_orientation"][0] = self._orientations[0]
-        self._write_relpos(self._robot)
-        return self._finish_observation()
-
 
 class CatcherEnv(_PackageTask):
     """Catcher-v0: get under a package falling past two pegs, whose offset is random per reset."""
@@ -90,15 +77,14 @@ class CatcherEnv(_PackageTask):
     task_name: ClassVar[str] = "Catcher-v0"
     world_name: ClassVar[str] = "catcher"
     max_episode_steps: ClassVar[int] = 400
-    observation_layout: ClassVar[tuple[tuple[str, int | None], ...]] = (
-        ("package_offset", 2),
-        ("velocity", 2),
-        ("package_velocity", 2),
-        ("package_orientation", 1),
-        (RELPOS, None),
+    observation_layout: ClassVar[tuple[Component, ...]] = (
+        PACKAGE_OFFSET,
+        COMVelocity(),
+        PACKAGE_VELOCITY,
+        Orientation("package_orientation", PACKAGE),
+        RelativePositions(),
     )
     drop_height: ClassVar[float] = 0.5
-    oriented_bodies: ClassVar[tuple[str, ...]] = (PACKAGE,)
 
     def _score(self) -> tuple[float, bool]:
         robot0, package0, robot, package = self._advance()
@@ -112,7 +98,7 @@ class CarrierEnv(_PackageTask):
     task_name: ClassVar[str] = "Carrier-v0"
     world_name: ClassVar[str] = "carrier"
     max_episode_steps: ClassVar[int] = 500
-    observation_layout: ClassVar[tuple[tuple[str, int | None], ...]] = CARRY_LAYOUT
+    observation_layout: ClassVar[tuple[Component, ...]] = CARRY_LAYOUT
     drop_height: ClassVar[float] = 0.3
     goal_x: ClassVar[float] = 9.9
     """The episode ends with the bonus once the robot's COM is right of this x."""
@@ -131,7 +117,7 @@ class PusherEnv(_PackageTask):
     task_name: ClassVar[str] = "Pusher-v0"
     world_name: ClassVar[str] = "pusher"
     max_episode_steps: ClassVar[int] = 500
-    observation_layout: ClassVar[tuple[tuple[str, int | None], ...]] = CARRY_LAYOUT
+    observation_layout: ClassVar[tuple[Component, ...]] = CARRY_LAYOUT
     drop_height: ClassVar[float] = 0.0
     goal_x: ClassVar[float] = 9.9
     goal_bonus: ClassVar[float] = 1.0

@@ -6,13 +6,15 @@ reset; ``extra_info`` records steps per second. The gymnasium layer (observation
 limit, ``info``) should add at most 15 % to the raw simulator step: ``layer-<task>`` times the
 layer alone and records it as a share of the raw step in ``extra_info["percent_of_raw_step"]``
 (against the best of :data:`ROUNDS` raw rounds timed in the same test); ``env-<task>`` records
-the end-to-end comparison in ``extra_info["percent_over_raw_step"]``: the best environment
-round against the best raw-simulator round, :data:`INTERLEAVED_ROUNDS` of each timed
-alternately so that a change in the machine's load affects both alike (resets not timed).
+the end-to-end comparison in ``extra_info["percent_over_raw_step"]``: the median, over
+:data:`PAIRS` pairs of an environment round and a raw-simulator round timed back to back, of
+their ratio, so that a change in the machine's speed affects both rounds of a pair alike
+(resets not timed).
 """
 
 from __future__ import annotations
 
+import statistics
 import timeit
 
 import numpy as np
@@ -25,7 +27,8 @@ BIPED = np.array([[3, 3, 3, 3, 3], [3, 3, 3, 3, 3], [3, 3, 0, 3, 3], [3, 3, 0, 3
 STEPS = 200
 """Steps per timed round: within every task's episode, so no reset is timed."""
 ROUNDS = 5
-INTERLEAVED_ROUNDS = 15
+PAIRS = 30
+"""Environment and raw-simulator rounds timed back to back for the end-to-end comparison."""
 
 
 def _timed_round(play, reset) -> float:  # type: ignore[no-untyped-def]
@@ -64,11 +67,8 @@ def test_env_steps_per_second(benchmark, name: str) -> None:
     benchmark.name = f"env-{name}"
     benchmark.pedantic(play, setup=setup, rounds=ROUNDS, iterations=1)
     benchmark.extra_info["steps_per_second"] = STEPS / benchmark.stats.stats.mean
-    env_rounds, raw_rounds = [], []
-    for _ in range(INTERLEAVED_ROUNDS):
-        env_rounds.append(_timed_round(play, setup))
-        raw_rounds.append(_timed_round(play_raw, sim.reset))
-    benchmark.extra_info["percent_over_raw_step"] = 100 * (min(env_rounds) / min(raw_rounds) - 1)
+    ratios = [_timed_round(play, setup) / _timed_round(play_raw, sim.reset) for _ in range(PAIRS)]
+    benchmark.extra_info["percent_over_raw_step"] = 100 * (statistics.median(ratios) - 1)
 
 
 @pytest.mark.parametrize("name", list(ROBOT_TASKS))

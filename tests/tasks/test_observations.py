@@ -71,11 +71,14 @@ def test_upstepper_adds_orientation_and_eleven_floor_heights(biped) -> None:
 def test_floor_sensor_reads_the_staircase() -> None:
     sensor = FloorSensor(load_world("upstepper").build(np.full((1, 1), 3)).terrain_cells())
     # a point at (1.95, 0.35): columns 14..19 have their surface at 0.1, 20..24 (first step) at 0.2
-    np.testing.assert_allclose(sensor.heights(np.array([1.95, 0.35])), [0.25] * 6 + [0.15] * 5)
+    np.testing.assert_allclose(sensor.heights(1.95, 0.35), [0.25] * 6 + [0.15] * 5)
     # high above the last steps the heights are capped at five voxels
-    np.testing.assert_allclose(sensor.heights(np.array([6.5, 3.0])), [0.5] * 11)
+    np.testing.assert_allclose(sensor.heights(6.5, 3.0), [0.5] * 11)
     # below a step's surface the height is negative
-    assert sensor.heights(np.array([2.05, 0.15]))[5] == pytest.approx(-0.05)
+    assert sensor.heights(2.05, 0.15)[5] == pytest.approx(-0.05)
+    # far beyond either end of the world (past the sensor's precomputed windows) there is no terrain
+    np.testing.assert_allclose(sensor.heights(-100.0, 0.2), [0.5] * 11)
+    np.testing.assert_allclose(sensor.heights(100.0, 0.2), [0.5] * 11)
 
 
 def test_catcher_observation(biped) -> None:
