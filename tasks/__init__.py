@@ -14,7 +14,8 @@ package itself). The same tasks are in the benchmark's task registry through the
 Modules: :mod:`~morphbench.tasks.spec` (what a task is), :mod:`~morphbench.tasks.worlds` (worlds
 as JSON data), :mod:`~morphbench.tasks.base` (the shared environment machinery),
 :mod:`~morphbench.tasks.locomotion` and :mod:`~morphbench.tasks.manipulation` (the six
-environments), :mod:`~morphbench.tasks.features` (observation components),
+environments), :mod:`~morphbench.tasks.observations` (observation components and their
+assembly), :mod:`~morphbench.tasks.features` (UpStepper's terrain sensor),
 :mod:`~morphbench.tasks.render` (frames, PNG and GIF), :mod:`~morphbench.tasks.examples`
 (hand-made designs and gaits that solve each task), :mod:`~morphbench.tasks.cli` (``bench show``).
 """

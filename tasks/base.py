@@ -104,7 +104,10 @@ class VoxelEnv(gymnasium.Env[np.ndarray, np.ndarray]):
 
     Raises:
         InvalidDesignError: the design is not valid, or does not fit the task's world.
-        ValueError: an unknown render mode.
+        ValueError: an unknown render mode, or an :attr:`observation_layout` that does not fit
+            the world (a component naming a body it does not have, a repeated name), or
+            :class:`~morphbench.tasks.observations.Computed` components without a
+            :meth:`_write_computed` to write them.
     """
 
     metadata: ClassVar[dict[str, Any]] = {"render_modes": ["rgb_array"], "render_fps": round(1.0 / CONTROL_DT)}
@@ -150,6 +153,8 @@ class VoxelEnv(gymnasium.Env[np.ndarray, np.ndarray]):
             self._assembler = ObservationAssembler(self.observation_layout, self.sim)
         except ValueError as error:
             raise ValueError(f"{self.task_name}: {error}") from None
+        if self._assembler.computed and type(self)._write_computed is VoxelEnv._write_computed:
+            raise ValueError(f"{self.task_name}: computed observation components {list(self._assembler.computed)} need a _write_computed method to write them")
         self.observation_slices = self._assembler.slices
         """Where each component of :attr:`observation_layout` lies in the observation, by name."""
         self.observation_size = self._assembler.size

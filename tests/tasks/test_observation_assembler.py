@@ -9,7 +9,7 @@ import pytest
 
 from morphbench.sim import centred_offsets
 from morphbench.tasks import WALKER
-from morphbench.tasks.locomotion import WalkerEnv
+from morphbench.tasks.locomotion import UpStepperEnv, WalkerEnv
 from morphbench.tasks.observations import COMOffset, COMVelocity, Computed, ObservationAssembler, Orientation, RelativePositions
 
 ROBOT_POINTS = np.array([[0.0, 0.0], [0.2, 0.0], [0.2, 0.1], [0.0, 0.1]])
@@ -107,3 +107,12 @@ def test_a_task_whose_layout_names_a_missing_body_is_refused_with_the_tasks_name
     with pytest.raises(ValueError, match=r"Walker-v0: observation component 'package_velocity' names body 'package'"):
         Broken(biped)
     assert WALKER.make_env(biped).observation_space.shape == (74,)
+
+
+def test_a_task_with_computed_components_must_write_them(biped) -> None:
+    class Unwritten(WalkerEnv):
+        observation_layout = (COMVelocity(), Computed("sensor", 2))
+
+    with pytest.raises(ValueError, match=r"Walker-v0: computed observation components \['sensor'\] need a _write_computed"):
+        Unwritten(biped)
+    assert UpStepperEnv(biped).observation_slices["terrain"] == slice(75, 86)
