@@ -28,8 +28,8 @@ from morphbench.tasks.worlds import ROBOT
 
 STATE_COLUMNS = 4
 """Columns of the simulator's state: x, y, vx, vy."""
-POSITION, VELOCITY = slice(0, 2), slice(2, 4)
-"""The state's position and velocity columns."""
+X, Y, VX, VY = range(STATE_COLUMNS)
+"""The state's columns by name."""
 
 
 @dataclass(frozen=True)
@@ -140,16 +140,16 @@ class ObservationAssembler:
         for part in layout:
             if isinstance(part, COMVelocity):
                 row = names.index(part.body)
-                entries.append([entry(row, 2), entry(row, 3)])
+                entries.append([entry(row, VX), entry(row, VY)])
             elif isinstance(part, COMOffset):
                 rows.append(com_of[part.body] - com_of[part.origin])
-                entries.append([entry(len(rows) - 1, 0), entry(len(rows) - 1, 1)])
+                entries.append([entry(len(rows) - 1, X), entry(len(rows) - 1, Y)])
             elif isinstance(part, RelativePositions):
                 span = range(len(rows), len(rows) + len(points[part.body]))
                 for point in points[part.body]:
                     rows.append(-com_of[part.origin])
                     rows[-1][point] += 1.0
-                entries.append([entry(row, 0) for row in span] + [entry(row, 1) for row in span])
+                entries.append([entry(row, X) for row in span] + [entry(row, Y) for row in span])
             else:
                 size = part.size if isinstance(part, Computed) else 1
                 entries.append(list(range(written, written + size)))
