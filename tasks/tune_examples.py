@@ -1,6 +1,7 @@
 """Re-tune the example gaits of ``examples.json`` on the current simulator with CMA-ES.
 
-    python -m morphbench.tasks.tune_examples [--task NAME ...] [--generations 30] [--out FILE] [--refine] [--seed 0]
+    python -m morphbench.tasks.tune_examples [--task NAME ...] [--generations 30] [--out FILE] [--refine]
+        [--seed 0] [--step S] [--perturbed K]
 
 For each task, every hand-made design of :data:`CANDIDATE_DESIGNS` gets a periodic gait
 (period, centre, amplitude, one phase per actuator; :class:`~morphbench.tasks.examples.PeriodicGait`)
@@ -9,7 +10,11 @@ the mean episode return over :data:`TUNING_SEEDS` (plus :data:`ARRIVAL_WEIGHT` p
 when the goal is reached early); the best (design, gait) is written with what it achieved.
 ``--refine`` continues from the gait already recorded for a task instead, and keeps it if no
 candidate beats it (so repeated refinements never lose ground); ``--seed`` picks the CMA-ES
-seed, so a chain of refinements with different seeds explores differently. The recorded
+seed, so a chain of refinements with different seeds explores differently; ``--step`` sets the
+CMA-ES step size (a chaotic gait's basin can be narrower than :data:`REFINE_STEP`: refine it
+with 0.03-0.1); ``--perturbed K`` tunes for robustness, scoring each gait by the mean minus the
+standard deviation of its score over itself and ``K - 1`` copies with every phase moved by up to
+:data:`PHASE_NOISE`. The recorded
 gaits came from fresh searches followed by one or two refinements (the Climber's from a
 hand-set inch-worm phase pattern: grip rows in antiphase, stretching rows a quarter period
 between; the Pusher's from several, see docs/tasks.md); a fresh run of 30 generations reaches
@@ -20,6 +25,7 @@ examples are a property of the physics.
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import json
 import math
 import sys
@@ -73,11 +79,14 @@ cycle (the share of each period spent at the top or bottom command)."""
 AMPLITUDE_MAX = 10.0
 """Largest amplitude searched: at 10 the wave spends all but a few per cent of each period at the
 ends of the action range (a nearly square wave; the Pusher's gait has 6.1)."""
-ARRIVAL_WEIGHT = 0.02
+ARRIVAL_WEIGHT = 0.1
 """Tuning score added per control step left when an episode ends at the task's goal. The return
 alone does not care when the goal is reached (the episode then ends); this rewards arriving early,
 which leaves a margin for a gait that reaches a goal only near the time limit (the pushing hopper's
-chaotic dynamics move its final position by a few hundredths for a change of 1e-6 in a phase)."""
+chaotic dynamics move its final position by a few hundredths for a change of 1e-6 in a phase).
+At 0.02 it hardly moved the search; at 0.1 one refinement of the Walker arrived 66 steps earlier."""
+PHASE_NOISE = 1e-6
+"""Largest change of a phase (radians) in the perturbed copies ``--perturbed`` scores a gait on."""
 MARGIN = 0.8
 """An example's recorded ``min_return`` is this fraction of the return it reached (a margin
 for floating-point differences between machines)."""
@@ -103,37 +112,76 @@ def _score(example: Example, gait: PeriodicGait, seeds: Sequence[int], env: gymn
     return float(np.mean(scores))
 
 
+def _robust_score(
+    example: Example, gait: PeriodicGait, seeds: Sequence[int], env: gymnasium.Env, copies: int, rng: np.random.Generator
+) -> float:
+    """Mean minus standard deviation of :func:`_score` over ``gait`` and ``copies - 1`` copies of
+    it with every phase moved by up to :data:`PHASE_NOISE` (``copies`` 1: plain :func:`_score`)."""
+    gaits = [gait]
+    for _ in range(copies - 1):
+        noise = rng.uniform(-PHASE_NOISE, PHASE_NOISE, len(gait.phases))
+        gaits.append(dataclasses.replace(gait, phases=tuple((np.asarray(gait.phases) + noise).tolist())))
+    scores = [_score(example, each, seeds, env) for each in gaits]
+    return float(np.mean(scores) - np.std(scores))
+
+
 def tune(
-    task: str, design: np.ndarray, generations: int, seed: int = 0, start: PeriodicGait | None = None
+    task: str,
+    design: np.ndarray,
+    generations: int,
+    seed: int = 0,
+    start: PeriodicGait | None = None,
+    step: float | None = None,
+    copies: int = 1,
 ) -> tuple[PeriodicGait, float]:
-    """The best gait CMA-ES finds for ``design`` on ``task`` and its tuning score (:func:`_score`).
+    """The best gait CMA-ES finds for ``design`` on ``task`` and its tuning score.
 
     Without ``start`` the search starts from a travelling wave with step size
     :data:`INITIAL_STEP`; from ``start`` (a gait for the same design) with :data:`REFINE_STEP`,
-    and ``start`` itself is returned if no candidate beats it.
+    and ``start`` itself is returned if no candidate beats it; ``step`` overrides either. Gaits
+    are scored by :func:`_robust_score` over ``copies`` (the perturbations are drawn from
+    ``seed`` and the generation, the same for every candidate of a generation).
     """
     if start is None:
         columns = np.nonzero(np.isin(design, ACTUATORS))[1]
         x0 = np.concatenate([[1.0, 1.1, 0.5], -2 * math.pi * columns / design.shape[1]])
-        step = INITIAL_STEP
+        step = INITIAL_STEP if step is None else step
     else:
         x0 = np.concatenate([[start.period / 10.0, start.centre, start.amplitude], start.phases])
-        step = REFINE_STEP
+        step = REFINE_STEP if step is None else step
     strategy = cma.CMAEvolutionStrategy(x0, step, {"popsize": POPULATION, "seed": seed + 1, "verbose": -9})
     seeds = TUNING_SEEDS.get(task, (0,))
     example = Example(task, design, _gait(x0), "", 0.0)
     env = ROBOT_TASKS[task].make_env(design)
+
+    def score_of(gait: PeriodicGait, generation: int) -> float:
+        return _robust_score(example, gait, seeds, env, copies, np.random.default_rng([seed, generation]))
+
     best: tuple[float, PeriodicGait] = (-math.inf, _gait(x0))
     if start is not None:
-        best = (_score(example, start, seeds, env), start)
-    for _ in range(generations):
+        best = (score_of(start, generations), start)
+    for generation in range(generations):
         candidates = strategy.ask()
-        scores = [_score(example, _gait(x), seeds, env) for x in candidates]
+        scores = [score_of(_gait(x), generation) for x in candidates]
         strategy.tell(candidates, [-score for score in scores])
         i = int(np.argmax(scores))
         if scores[i] > best[0]:
             best = (scores[i], _gait(candidates[i]))
     return best[1], best[0]
+
+
+def _positive_float(text: str) -> float:
+    value = float(text)
+    if not value > 0:
+        raise argparse.ArgumentTypeError(f"must be positive, got {text}")
+    return value
+
+
+def _positive_int(text: str) -> int:
+    value = int(text)
+    if value < 1:
+        raise argparse.ArgumentTypeError(f"must be at least 1, got {text}")
+    return value
 
 
 def main(argv: Sequence[str] | None = None) -> int:
@@ -144,6 +192,10 @@ def main(argv: Sequence[str] | None = None) -> int:
     parser.add_argument("--out", type=Path, default=EXAMPLES_FILE)
     parser.add_argument("--refine", action="store_true", help="refine the gait recorded in --out instead of searching afresh")
     parser.add_argument("--seed", type=int, default=0, help="CMA-ES seed (default 0)")
+    parser.add_argument("--step", type=_positive_float, help=f"CMA-ES step size (default {INITIAL_STEP}, refining {REFINE_STEP})")
+    parser.add_argument(
+        "--perturbed", type=_positive_int, default=1, metavar="K", help="score each gait over itself and K - 1 perturbed copies (default 1)"
+    )
     args = parser.parse_args(argv)
     entries = {e["task"]: e for e in json.loads(args.out.read_text())} if args.out.exists() else {}
     for task in args.task:
@@ -154,7 +206,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         else:
             candidates = [(np.array(rows), None) for rows in CANDIDATE_DESIGNS[task]]
         for design, start in candidates:
-            gait, score = tune(task, design, args.generations, seed=args.seed, start=start)
+            gait, score = tune(task, design, args.generations, seed=args.seed, start=start, step=args.step, copies=args.perturbed)
             results.append((score, design, gait))
             print(f"{task} {design.reshape(-1).tolist()}: tuning score {score:.3f}", flush=True)
         score, design, gait = max(results, key=lambda r: r[0])
