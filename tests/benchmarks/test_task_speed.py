@@ -2,7 +2,8 @@
 
 Run with ``pytest tests/benchmarks/test_task_speed.py --benchmark-only -m ''``. Each benchmark
 plays :data:`STEPS` steps of random actions (the same for the env and the raw simulator) from a
-reset; ``extra_info`` records steps per second. The gymnasium layer (observation, reward, time
+reset; ``extra_info["steps_per_second"]`` is from the fastest round (the machine's speed drifts;
+the fastest round is the least disturbed). The gymnasium layer (observation, reward, time
 limit, ``info``) should add at most 15 % to the raw simulator step: ``layer-<task>`` times the
 layer alone and records it as a share of the raw step in ``extra_info["percent_of_raw_step"]``
 (against the best of :data:`ROUNDS` raw rounds timed in the same test); ``env-<task>`` records
@@ -66,7 +67,7 @@ def test_env_steps_per_second(benchmark, name: str) -> None:
     benchmark.group = name
     benchmark.name = f"env-{name}"
     benchmark.pedantic(play, setup=setup, rounds=ROUNDS, iterations=1)
-    benchmark.extra_info["steps_per_second"] = STEPS / benchmark.stats.stats.mean
+    benchmark.extra_info["steps_per_second"] = STEPS / benchmark.stats.stats.min
     ratios = [_timed_round(play, setup) / _timed_round(play_raw, sim.reset) for _ in range(PAIRS)]
     benchmark.extra_info["percent_over_raw_step"] = 100 * (statistics.median(ratios) - 1)
 
@@ -83,7 +84,7 @@ def test_raw_simulator_steps_per_second(benchmark, name: str) -> None:
     benchmark.group = name
     benchmark.name = f"sim-{name}"
     benchmark.pedantic(_player(sim.step, actions), setup=setup, rounds=ROUNDS, iterations=1)
-    benchmark.extra_info["steps_per_second"] = STEPS / benchmark.stats.stats.mean
+    benchmark.extra_info["steps_per_second"] = STEPS / benchmark.stats.stats.min
 
 
 @pytest.mark.parametrize("name", list(ROBOT_TASKS))
