@@ -82,6 +82,9 @@ ADAM_EPSILON = 1e-5
 """Adam's epsilon, as in CleanRL and baselines' PPO."""
 GRAD_NORM_EPSILON = 1e-6
 """Added to the gradients' global norm before dividing by it, as ``nn.utils.clip_grad_norm_``."""
+BUFFER_ALIGNMENT = 16
+"""Elements (64 bytes of float32, torch's CPU allocation alignment) each tensor of
+:class:`ClippedAdam`'s flat buffer starts on."""
 HALF_LOG_TWO_PI = 0.5 * math.log(2.0 * math.pi)
 """The constant term of a unit Gaussian's log-density."""
 GAUSSIAN_ENTROPY_CONSTANT = 0.5 + HALF_LOG_TWO_PI
@@ -291,51 +294,64 @@ class Agent(nn.Module):
 
 
 class ClippedAdam:
-    """Adam on the gradients after clipping their global 2-norm, in a handful of foreach kernels.
+    """Adam on the gradients after clipping their global 2-norm, on one flat buffer.
 
-    Operation for operation the arithmetic of ``nn.utils.clip_grad_norm_(foreach=True)`` followed
-    by ``torch.optim.Adam(foreach=True)`` (without weight decay or amsgrad), so the bits agree
-    (tests/protocols/test_ppo.py checks them against torch's), without those functions'
-    per-call bookkeeping, which for PPO's 13 small tensors cost more than the kernels. Not the
-    fused kernel: it rounds differently.
+    The arithmetic of ``nn.utils.clip_grad_norm_(foreach=True)`` followed by
+    ``torch.optim.Adam(foreach=True)`` (without weight decay or amsgrad), kernel for kernel, so
+    the bits agree (tests/protocols/test_ppo.py checks them against torch's). Torch's foreach
+    functions loop over PPO's 13 small tensors on CPU, paying a dispatch and a scalar-to-tensor
+    copy per tensor and kernel; here the parameters, their gradients and Adam's moments each
+    live in one buffer (the parameters become views of it), so each of Adam's elementwise
+    kernels runs once. Only the norms stay per tensor, as torch computes them. Every tensor
+    starts on a :data:`BUFFER_ALIGNMENT` boundary, as torch's allocator places them, so the
+    matrix kernels of the forward pass see the same alignment. Not the fused kernel: it rounds
+    differently.
 
     Args:
-        parameters: the tensors to optimise (all receive a gradient every step).
+        parameters: the tensors to optimise (all receive a gradient every step; they are moved
+            into the flat buffer, keeping their values).
         lr: the learning rate (set :attr:`lr` between steps to schedule it).
         eps: added to the root of the second-moment estimate.
         betas: the moments' decay rates.
     """
 
     def __init__(self, parameters: list[nn.Parameter], lr: float, eps: float, betas: tuple[float, float] = (0.9, 0.999)) -> None:
-        self.parameters = parameters
         self.lr = lr
         self.eps = eps
         self.beta1, self.beta2 = betas
-        self.exp_avgs = [torch.zeros_like(p, memory_format=torch.preserve_format) for p in parameters]
-        self.exp_avg_sqs = [torch.zeros_like(p, memory_format=torch.preserve_format) for p in parameters]
         self.steps = 0
+        offsets = [0]
+        for parameter in parameters:  # padding between tensors: their moments and steps stay 0
+            offsets.append(offsets[-1] + -(-parameter.numel() // BUFFER_ALIGNMENT) * BUFFER_ALIGNMENT)
+        self.flat = torch.zeros(offsets[-1])
+        self.flat_grad = torch.zeros(offsets[-1])
+        self.exp_avg = torch.zeros(offsets[-1])
+        self.exp_avg_sq = torch.zeros(offsets[-1])
+        for parameter, offset in zip(parameters, offsets[:-1], strict=True):
+            view = self.flat[offset : offset + parameter.numel()].view_as(parameter)
+            view.copy_(parameter.detach())
+            parameter.data = view
+            parameter.grad = self.flat_grad[offset : offset + parameter.numel()].view_as(parameter)
+        self.grads = [parameter.grad for parameter in parameters]
 
     def zero_grad(self) -> None:
-        """Drop the gradients (the next backward pass allocates them afresh)."""
-        for parameter in self.parameters:
-            parameter.grad = None
+        """Zero the gradient buffer; the next backward pass adds the gradients into it."""
+        self.flat_grad.zero_()
 
     @torch.no_grad()
     def step(self, max_grad_norm: float) -> None:
         """Scale the gradients to a global norm of at most ``max_grad_norm``, then one Adam step."""
-        grads = [parameter.grad for parameter in self.parameters]
-        total_norm = torch.linalg.vector_norm(torch.stack(torch._foreach_norm(grads, 2.0)), 2.0)
-        torch._foreach_mul_(grads, torch.clamp(max_grad_norm / (total_norm + GRAD_NORM_EPSILON), max=1.0))
+        total_norm = torch.linalg.vector_norm(torch.stack(torch._foreach_norm(self.grads, 2.0)), 2.0)
+        self.flat_grad.mul_(torch.clamp(max_grad_norm / (total_norm + GRAD_NORM_EPSILON), max=1.0))
         self.steps += 1
-        torch._foreach_lerp_(self.exp_avgs, grads, 1 - self.beta1)
-        torch._foreach_mul_(self.exp_avg_sqs, self.beta2)
-        torch._foreach_addcmul_(self.exp_avg_sqs, grads, grads, 1 - self.beta2)
-        count = len(grads)
+        self.exp_avg.lerp_(self.flat_grad, 1 - self.beta1)
+        self.exp_avg_sq.mul_(self.beta2)
+        self.exp_avg_sq.addcmul_(self.flat_grad, self.flat_grad, value=1 - self.beta2)
         step_size = (self.lr / (1 - self.beta1**self.steps)) * -1
-        denominators = torch._foreach_sqrt(self.exp_avg_sqs)
-        torch._foreach_div_(denominators, [(1 - self.beta2**self.steps) ** 0.5] * count)
-        torch._foreach_add_(denominators, self.eps)
-        torch._foreach_addcdiv_(self.parameters, self.exp_avgs, denominators, [step_size] * count)
+        denominator = self.exp_avg_sq.sqrt()
+        denominator.div_((1 - self.beta2**self.steps) ** 0.5)
+        denominator.add_(self.eps)
+        self.flat.addcdiv_(self.exp_avg, denominator, value=step_size)
 
 
 def gaussian_log_prob(action: torch.Tensor, mean: torch.Tensor, logstd: torch.Tensor) -> torch.Tensor:

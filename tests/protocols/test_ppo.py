@@ -207,18 +207,45 @@ def test_clipped_adam_computes_torchs_clipping_and_adam_bit_for_bit():
     theirs = [torch.nn.Parameter(tensor.detach().clone()) for tensor in ours]
     clipped_adam = ClippedAdam(ours, lr=2.5e-4, eps=1e-5)
     adam = torch.optim.Adam(theirs, lr=2.5e-4, eps=1e-5, foreach=True)
+    assert all(torch.equal(mine, reference) for mine, reference in zip(ours, theirs, strict=True))
     generator = torch.Generator().manual_seed(99)
     for step in range(30):
         lr = 2.5e-4 * (1.0 - step / 40)
         clipped_adam.lr = adam.param_groups[0]["lr"] = lr
         scale = 0.01 if step % 2 else 10.0  # alternately below and above the clip norm
+        clipped_adam.zero_grad()
         for mine, reference in zip(ours, theirs, strict=True):
-            mine.grad = scale * torch.randn(mine.shape, generator=generator)
-            reference.grad = mine.grad.clone()
+            reference.grad = scale * torch.randn(mine.shape, generator=generator)
+            if step == 3:
+                reference.grad[0] = -0.0  # a zero of either sign updates alike
+            mine.grad += reference.grad  # as autograd accumulates into the buffer
         clipped_adam.step(0.5)
         torch.nn.utils.clip_grad_norm_(theirs, 0.5, foreach=True)
         adam.step()
     assert all(torch.equal(mine, reference) for mine, reference in zip(ours, theirs, strict=True))
+
+
+def test_clipped_adam_holds_the_agents_parameters_and_gradients_in_its_buffers():
+    agent = Agent(obs_dim=7, act_dim=3, hidden=16, generator=torch.Generator().manual_seed(0))
+    before = {name: value.detach().clone() for name, value in agent.state_dict().items()}
+    optimizer = ClippedAdam(list(agent.parameters()), lr=2.5e-4, eps=1e-5)
+    assert all(torch.equal(value, before[name]) for name, value in agent.state_dict().items())
+    obs, actions = torch.randn(5, 7), torch.randn(5, 3)
+    optimizer.zero_grad()
+    log_prob, entropy, value = agent.evaluate_actions(obs, actions)
+    (log_prob.sum() + entropy.sum() + value.sum()).backward()
+    for parameter in agent.parameters():
+        assert within(parameter.grad, optimizer.flat_grad) and within(parameter, optimizer.flat)
+        assert parameter.data_ptr() % 64 == 0  # where torch's allocator would place it
+    assert optimizer.flat_grad.count_nonzero() > 0
+    optimizer.step(0.5)
+    assert not any(torch.equal(value, before[name]) for name, value in agent.state_dict().items())
+
+
+def within(tensor: torch.Tensor, buffer: torch.Tensor) -> bool:
+    """True when ``tensor``'s memory lies inside ``buffer``'s."""
+    start = buffer.data_ptr()
+    return start <= tensor.data_ptr() < start + buffer.element_size() * buffer.numel()
 
 
 def test_no_artifact_when_the_policy_is_not_kept(task, design):
