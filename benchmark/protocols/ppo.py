@@ -175,9 +175,45 @@ class RunningMeanStd:
         self.var = m2
         self.count = total
 
+    def update_each(self, batches: np.ndarray) -> np.ndarray:
+        """Fold in the rows of ``batches`` ``(steps, n)`` one after another, as :meth:`update`
+        on each row would, bit for bit; returns the variance after each row, shape ``(steps,)``.
+
+        For scalar samples (``shape == ()``). The rows' means and variances are independent of
+        each other, so they are computed at once with :meth:`update`'s ufuncs; only the
+        combination is sequential, in Python floats (the same IEEE double operations as
+        numpy's 0-d ones, a tenth of their cost).
+        """
+        assert self.mean.shape == (), "update_each folds in scalar samples"
+        batch_count = batches.shape[1]
+        batch_means = np.add.reduce(batches, axis=1)
+        batch_means /= batch_count
+        deviations = batches - batch_means[:, None]
+        deviations *= deviations
+        batch_vars = np.add.reduce(deviations, axis=1)
+        batch_vars /= batch_count
+        mean, var, count = float(self.mean), float(self.var), self.count
+        variances = []
+        for batch_mean, batch_var in zip(batch_means.tolist(), batch_vars.tolist(), strict=True):
+            delta = batch_mean - mean
+            total = count + batch_count
+            m2 = var * count + batch_var * batch_count
+            mean = mean + delta * (batch_count / total)
+            m2 = m2 + delta * delta * (count * batch_count / total)
+            var = m2 / total
+            count = total
+            variances.append(var)
+        self.mean, self.var, self.count = np.float64(mean), np.float64(var), count
+        return np.array(variances)
+
 
 class ReturnNormaliser:
     """Scales rewards by the running standard deviation of the discounted return, per env.
+
+    As baselines' ``VecNormalize``, step by step: the return of every sub-environment is
+    discounted and accumulated, folded into the running statistics, and that step's rewards
+    are divided by the running standard deviation. Nothing in a rollout depends on the scaled
+    rewards, so a whole rollout is scaled at once after it (bit for bit the per-step result).
 
     Args:
         num_envs: number of sub-environments.
@@ -191,14 +227,17 @@ class ReturnNormaliser:
         self.gamma = gamma
         self.clip = clip
 
-    def __call__(self, rewards: np.ndarray, dones: np.ndarray) -> np.ndarray:
-        """Scaled rewards for one vector step, shape ``(num_envs,)``; resets finished returns."""
-        self.returns *= self.gamma
-        self.returns += rewards
-        self.stats.update(self.returns)
-        scaled = clip(rewards / np.sqrt(self.stats.var + NORMALISER_EPSILON), -self.clip, self.clip)
-        self.returns[dones] = 0.0
-        return scaled
+    def __call__(self, rewards: np.ndarray, episode_ends: np.ndarray) -> np.ndarray:
+        """Scaled rewards of a rollout ``(num_steps, num_envs)``; returns are reset where an
+        episode ended (``episode_ends``, bool, same shape) after that step."""
+        returns = np.empty_like(rewards)
+        for step, (step_rewards, step_ends) in enumerate(zip(rewards, episode_ends, strict=True)):
+            self.returns *= self.gamma
+            self.returns += step_rewards
+            returns[step] = self.returns
+            self.returns[step_ends] = 0.0
+        variances = self.stats.update_each(returns)
+        return clip(rewards / np.sqrt(variances + NORMALISER_EPSILON)[:, None], -self.clip, self.clip)
 
 
 def clip(values: np.ndarray, low: float, high: float) -> np.ndarray:
@@ -639,8 +678,9 @@ class PPOProtocol(Protocol):
             # Rollout storage (numpy; the torch tensors of the update share its memory).
             obs = np.zeros((num_steps, num_envs, obs_dim), np.float32)
             actions = np.zeros((num_steps, num_envs, act_dim), np.float32)
-            rewards = np.zeros((num_steps, num_envs), np.float32)
-            dones = np.zeros((num_steps, num_envs), np.float32)
+            raw_rewards = np.zeros((num_steps, num_envs), np.float64)
+            episode_ends = np.zeros((num_steps, num_envs), np.bool_)  # an episode ended at this step
+            dones = np.zeros((num_steps, num_envs), np.float32)  # obs[t] starts a new episode
 
             # Bookkeeping of training episodes (raw rewards) and deterministic evaluations.
             episode_returns = np.zeros(num_envs)
@@ -662,17 +702,18 @@ class PPOProtocol(Protocol):
                     optimizer.lr = fraction * p["learning_rate"]
 
                 # 1. Collect a rollout of num_steps steps in every sub-environment with the
-                #    current policy, acting in numpy. Log-probabilities and values (same
-                #    parameters) are computed for the whole rollout at once afterwards.
+                #    current policy, acting in numpy. The scaled rewards, log-probabilities and
+                #    values (nothing in the rollout depends on them) are computed for the whole
+                #    rollout at once afterwards.
                 actor = NumpyActor.of(agent.actor_mean)
                 scaled_noise = (agent.actor_logstd.detach().exp() * torch.randn((num_steps, num_envs, act_dim), generator=generator)).numpy()
                 for step in range(num_steps):
                     obs[step] = next_obs
-                    dones[step] = next_done
                     np.add(actor(next_obs), scaled_noise[step], out=actions[step])
 
                     raw_obs, reward, terminated, truncated, infos = envs.step(env_action(actions[step]))
-                    done = np.logical_or(terminated, truncated)
+                    done = np.logical_or(terminated, truncated, out=episode_ends[step])
+                    raw_rewards[step] = reward
                     episode_returns += reward
                     if infos:
                         for index in np.flatnonzero(done):
@@ -682,11 +723,12 @@ class PPOProtocol(Protocol):
                         if unstable_flags is not None:
                             unstable_episodes += int(np.count_nonzero(np.asarray(unstable_flags, bool) & done))
 
-                    rewards[step] = return_normaliser(reward, done)
                     raw_obs = raw_obs.reshape(num_envs, obs_dim)
                     obs_stats.update(raw_obs)
                     normalise(raw_obs, obs_stats.mean, obs_stats.var, p["obs_clip"], out=next_obs)
-                    next_done = done.astype(np.float32)
+                dones[0], dones[1:] = next_done, episode_ends[:-1]
+                next_done = episode_ends[-1].astype(np.float32)
+                rewards = return_normaliser(raw_rewards, episode_ends).astype(np.float32)
 
                 # 2. Generalised advantage estimates, bootstrapped from the last observation.
                 b_obs = torch.from_numpy(obs.reshape(batch_size, obs_dim))

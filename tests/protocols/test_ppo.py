@@ -18,6 +18,7 @@ from morphbench.protocols.ppo import (
     ClippedAdam,
     NumpyActor,
     PPOProtocol,
+    ReturnNormaliser,
     RunningMeanStd,
     generalised_advantages,
     load_policy,
@@ -105,6 +106,36 @@ def test_running_statistics_match_numpy_over_batches():
         stats.update(chunk)
     np.testing.assert_allclose(stats.mean, data.mean(axis=0), rtol=1e-5)
     np.testing.assert_allclose(stats.var, data.var(axis=0), rtol=1e-4)
+
+
+@pytest.mark.parametrize("num_envs", [1, 4, 9])
+def test_folding_in_rows_at_once_is_folding_them_in_one_by_one_to_the_bit(num_envs):
+    rng = np.random.default_rng(num_envs)
+    rows = rng.normal(5.0, 3.0, size=(64, num_envs)) * rng.choice([1e-3, 1.0, 1e3], size=(64, 1))
+    one_by_one, at_once = RunningMeanStd(()), RunningMeanStd(())
+    at_once.update(rows[0])  # the same history before
+    one_by_one.update(rows[0])
+    variances = []
+    for row in rows[1:]:
+        one_by_one.update(row)
+        variances.append(one_by_one.var)
+    assert at_once.update_each(rows[1:]).tolist() == variances
+    assert (at_once.mean, at_once.var, at_once.count) == (one_by_one.mean, one_by_one.var, one_by_one.count)
+
+
+def test_a_rollouts_rewards_are_scaled_as_vecnormalize_does_step_by_step():
+    rng = np.random.default_rng(3)
+    rewards = rng.normal(0.5, 2.0, size=(2, 50, 4))
+    ends = rng.random((2, 50, 4)) < 0.1
+    normaliser = ReturnNormaliser(4, gamma=0.99, clip=1.5)
+    returns, stats, expected = np.zeros(4), RunningMeanStd(()), []
+    for step_rewards, step_ends in zip(rewards.reshape(100, 4), ends.reshape(100, 4), strict=True):
+        returns = returns * 0.99 + step_rewards  # baselines' VecNormalize.step_wait
+        stats.update(returns)
+        expected.append(np.clip(step_rewards / np.sqrt(stats.var + 1e-8), -1.5, 1.5))
+        returns[step_ends] = 0.0
+    scaled = [normaliser(rollout_rewards, rollout_ends) for rollout_rewards, rollout_ends in zip(rewards, ends, strict=True)]
+    assert np.array_equal(np.concatenate(scaled), np.array(expected))
 
 
 def test_advantages_bootstrap_from_the_last_value_and_stop_at_episode_starts():
