@@ -745,17 +745,15 @@ class PPOProtocol(Protocol):
                     advantages = (advantages - advantages.mean()) / (advantages.std(ddof=1) + p["adv_norm_eps"])
 
                 # 3. Optimise the clipped surrogate objective on shuffled minibatches (the batch
-                #    is permuted once per epoch, so each minibatch is a slice).
+                #    is permuted once per epoch and split into consecutive minibatches).
                 batch = (b_obs, b_actions, b_logprobs, torch.from_numpy(advantages.reshape(-1)), torch.from_numpy(returns.reshape(-1)), b_values)
                 for _ in range(p["update_epochs"]):
                     order = torch.randperm(batch_size, generator=generator)
-                    e_obs, e_actions, e_logprobs, e_advantages, e_returns, e_values = (column[order] for column in batch)
-                    for start in range(0, batch_size, minibatch_size):
-                        mb = slice(start, start + minibatch_size)
-                        new_logprob, entropy, new_value = agent.evaluate_actions(e_obs[mb], e_actions[mb])
-                        ratio = (new_logprob - e_logprobs[mb]).exp()
+                    minibatches = zip(*(column[order].split(minibatch_size) for column in batch), strict=True)
+                    for mb_obs, mb_actions, mb_logprobs, mb_advantages, mb_returns, mb_values in minibatches:
+                        new_logprob, entropy, new_value = agent.evaluate_actions(mb_obs, mb_actions)
+                        ratio = (new_logprob - mb_logprobs).exp()
 
-                        mb_advantages = e_advantages[mb]
                         if minibatch_norm_adv:
                             mb_advantages = (mb_advantages - mb_advantages.mean()) / (mb_advantages.std() + p["adv_norm_eps"])
                         negative_advantages = -mb_advantages
@@ -764,12 +762,11 @@ class PPOProtocol(Protocol):
                             negative_advantages * ratio.clamp(1.0 - p["clip_coef"], 1.0 + p["clip_coef"]),
                         ).mean()
 
-                        mb_returns, mb_values = e_returns[mb], e_values[mb]
                         if p["clip_vloss"]:
                             clipped = mb_values + (new_value - mb_values).clamp(-p["clip_coef"], p["clip_coef"])
-                            value_loss = 0.5 * torch.max((new_value - mb_returns) ** 2, (clipped - mb_returns) ** 2).mean()
+                            value_loss = 0.5 * torch.max((new_value - mb_returns).square(), (clipped - mb_returns).square()).mean()
                         else:
-                            value_loss = 0.5 * ((new_value - mb_returns) ** 2).mean()
+                            value_loss = 0.5 * (new_value - mb_returns).square().mean()
 
                         loss = policy_loss - p["ent_coef"] * entropy.mean() + p["vf_coef"] * value_loss
                         optimizer.zero_grad()
