@@ -115,8 +115,8 @@ def test_ppo_against_its_environment(benchmark, task_name, preset, design):
 
     The environments' CPU time inside the run (building, resets, steps) is measured by a
     wrapper; ``extra_info["overhead"]`` is PPO's bookkeeping and learning time per unit of it
-    (target at most 0.5), ``env_steps_per_second`` the environments' own rate inside PPO and
-    ``ppo_steps_per_second`` the rate PPO achieves.
+    (target at most 0.5), ``ppo_own_seconds`` that time per evaluation, ``env_steps_per_second``
+    the environments' own rate inside PPO and ``ppo_steps_per_second`` the rate PPO achieves.
     """
     task = TimedTask(TASKS.get(task_name))
     protocol = PPOProtocol(preset=preset, steps=PPO_STEPS, eval_interval=PPO_STEPS)
@@ -128,6 +128,7 @@ def test_ppo_against_its_environment(benchmark, task_name, preset, design):
     env = task.seconds / ROUNDS
     benchmark.extra_info["env_steps_per_second"] = steps / env
     benchmark.extra_info["ppo_steps_per_second"] = steps / total
+    benchmark.extra_info["ppo_own_seconds"] = total - env
     benchmark.extra_info["overhead"] = (total - env) / env
 
 
