@@ -15,6 +15,15 @@ checked like every other field; a task a run did not record a version for has ve
 ``unknown``. A store of an older schema is refused by :class:`RunStore` with the command that
 upgrades it.
 
+The runs' diagnostics (what an optimizer reported per generation through
+:meth:`morphbench.api.Optimizer.record`, table ``diagnostics``) are optional extras, so a bad
+one never refuses a store: rows that are not a JSON object of at most
+:data:`MAX_DIAGNOSTIC_CHARS` characters, that name a task the run does not have or a generation
+that is not a non-negative integer, keys that are not names, values that are not finite numbers
+(``null`` is a missing point) and anything beyond :data:`MAX_DIAGNOSTIC_ROWS` rows or
+:data:`MAX_DIAGNOSTIC_KEYS` keys of a run are skipped, each kind with one note on the run
+(:attr:`Run.notes`). A store without the table has no diagnostics.
+
 Several stores merge into one :class:`Dataset` keyed by run id (the hash of the run's spec):
 the same run found twice is kept once when one copy's evaluations are all in the other (a run
 copied from a machine before it finished is a prefix of the finished one), and a run whose
@@ -24,6 +33,7 @@ copies disagree raises :class:`MergeConflictError` naming both stores and the ru
 from __future__ import annotations
 
 import json
+import math
 import os
 import re
 import sqlite3
@@ -34,7 +44,7 @@ from pathlib import Path
 import numpy as np
 
 from morphbench.design import MAX_SHAPE
-from morphbench.store import FINAL_STATUSES, RunRecord, RunStore, StoreError, canonical_json
+from morphbench.store import FINAL_STATUSES, RUN_WIDE, RunRecord, RunStore, StoreError, canonical_json
 
 MAX_NAME_CHARS = 100
 """Longest optimizer, task or protocol name accepted: names are shown in tables and file names."""
@@ -52,6 +62,14 @@ listed as excluded."""
 UNKNOWN_VERSION = "unknown"
 """The simulator or task version of a run whose store does not record it (schema 1): never equal to a
 recorded version, so such runs are never ranked with runs of a known version."""
+
+MAX_DIAGNOSTIC_CHARS = 20_000
+"""Longest diagnostics row (one generation and task) read; a genuine one holds a few dozen numbers."""
+MAX_DIAGNOSTIC_ROWS = 200_000
+"""Most diagnostics rows read per run (a run of budget 10 000 with one design per generation on six
+tasks has 70 000); the rest are skipped with a note."""
+MAX_DIAGNOSTIC_KEYS = 48
+"""Most distinct diagnostic keys kept per run (each is a panel of a figure); the rest are skipped with a note."""
 
 _CONTROL = re.compile(r"[\x00-\x1f\x7f]")
 _RUN_ID = re.compile(r"^[0-9a-f]{16}$")
@@ -175,6 +193,19 @@ class TaskEvaluations:
         )
 
 
+@dataclass(frozen=True)
+class DiagnosticSeries:
+    """One diagnostic key of one run (and task) over generations.
+
+    Attributes:
+        generations: ``(n,)`` int64 generations that reported the key, increasing.
+        values: ``(n,)`` float64 reported values (NaN where the report was ``null``).
+    """
+
+    generations: np.ndarray
+    values: np.ndarray
+
+
 @dataclass
 class Run:
     """A run with its evaluations, as read from one store.
@@ -183,11 +214,16 @@ class Run:
         record: the run's row (spec, provenance, status).
         store: the file it was read from.
         tasks: evaluations per task name (tasks without any evaluation are absent).
+        diagnostics: task name (``None``: the whole run) -> diagnostic key -> its series; the
+            numeric keys its optimizer reported (empty when it reported none).
+        notes: what reading the run's diagnostics skipped, one sentence per kind of problem.
     """
 
     record: RunRecord
     store: Path
     tasks: dict[str, TaskEvaluations]
+    diagnostics: dict[str | None, dict[str, DiagnosticSeries]] = field(default_factory=dict)
+    notes: list[str] = field(default_factory=list)
 
     @property
     def sim_version(self) -> str:
@@ -260,6 +296,11 @@ class Dataset:
         """The runs with this comparison key."""
         return [run for run in self.runs if run.key == key]
 
+    @property
+    def notes(self) -> list[str]:
+        """What reading the ranked runs skipped (malformed diagnostics), one sentence each."""
+        return [note for run in self.runs for note in run.notes]
+
 
 def load_stores(paths: Sequence[str | os.PathLike[str]]) -> Dataset:
     """Read, check and merge run stores.
@@ -309,12 +350,15 @@ def read_store(path: str | os.PathLike[str]) -> list[Run]:
                 raise StoreError(f"{path}: malformed run (JSON nested too deeply)") from error
             for record in records:
                 _check_run(path, record)
-            evaluations = _read_evaluations(path, db, {record.run_id: record for record in records})
+            by_id = {record.run_id: record for record in records}
+            evaluations = _read_evaluations(path, db, by_id)
+            diagnostics, notes = _read_diagnostics(path, db, by_id)
         except sqlite3.DatabaseError as error:
             raise StoreError(f"{path}: unreadable store ({error})") from error
         finally:
             db.close()
-    return [Run(record, path, evaluations.get(record.run_id, {})) for record in records]
+    return [Run(record, path, evaluations.get(record.run_id, {}), diagnostics.get(record.run_id, {}),
+                notes.get(record.run_id, [])) for record in records]
 
 
 def _check_run_texts(path: Path, db: sqlite3.Connection) -> None:
@@ -467,6 +511,93 @@ def _task_evaluations(where: str, rows: list[tuple], record: RunRecord) -> TaskE
         designs=digits,
         env_steps=np.fromiter((-1 if steps is None else steps for steps in columns[9]), dtype=np.int64, count=len(rows)),
     )
+
+
+def _read_diagnostics(
+    path: Path, db: sqlite3.Connection, runs: dict[str, RunRecord]
+) -> tuple[dict[str, dict[str | None, dict[str, DiagnosticSeries]]], dict[str, list[str]]]:
+    """The numeric diagnostics of every run, and per run the notes on what was skipped."""
+    if db.execute("SELECT 1 FROM sqlite_master WHERE type = 'table' AND name = 'diagnostics'").fetchone() is None:
+        return {}, {}
+    problems: dict[str, dict[str, int]] = {}
+    points: dict[str, dict[tuple[str | None, str], dict[int, float]]] = {}
+
+    def skip(run_id: str, why: str, count: int = 1) -> None:
+        counts = problems.setdefault(run_id, {})
+        counts[why] = counts.get(why, 0) + count
+
+    rows = db.execute(
+        "SELECT run_id, generation, task, data FROM ("
+        "  SELECT CAST(run_id AS TEXT) AS run_id, generation, task,"
+        "    CASE WHEN typeof(data) = 'text' AND length(data) <= ? THEN data END AS data,"
+        "    ROW_NUMBER() OVER (PARTITION BY run_id ORDER BY generation, task) AS number"
+        "  FROM diagnostics WHERE length(CAST(run_id AS TEXT)) = 16)"
+        " WHERE number <= ? ORDER BY run_id, generation, task",
+        (MAX_DIAGNOSTIC_CHARS, MAX_DIAGNOSTIC_ROWS))
+    for run_id, generation, task, data in rows:
+        record = runs.get(run_id)
+        if record is None:
+            continue  # diagnostics of a run the store does not hold: nothing to show them with
+        if not isinstance(generation, int) or generation < 0:
+            skip(run_id, "a generation that is not a non-negative integer")
+            continue
+        if task != RUN_WIDE and task not in record.spec.tasks:
+            skip(run_id, "a task that is not one of the run's")
+            continue
+        if data is None:
+            skip(run_id, f"data that is not text of at most {MAX_DIAGNOSTIC_CHARS} characters")
+            continue
+        try:
+            value = json.loads(data, parse_constant=_refuse_constant)
+        except (ValueError, RecursionError):
+            value = None
+        if not isinstance(value, dict):
+            skip(run_id, "data that is not a JSON object")
+            continue
+        run_points = points.setdefault(run_id, {})
+        for name, item in value.items():
+            number = _diagnostic_number(item)
+            if not name or len(name) > MAX_NAME_CHARS or _CONTROL.search(name):
+                skip(run_id, f"a key that is not a name of 1 to {MAX_NAME_CHARS} printable characters")
+            elif number is None:
+                skip(run_id, "a value that is not a finite number or null")
+            else:
+                series = (None if task == RUN_WIDE else task, name)
+                if series not in run_points and len({key for _, key in run_points} | {name}) > MAX_DIAGNOSTIC_KEYS:
+                    skip(run_id, f"a key beyond the first {MAX_DIAGNOSTIC_KEYS} of the run")
+                    continue
+                run_points.setdefault(series, {})[generation] = number
+    for run_id, extra in db.execute(
+            "SELECT CAST(run_id AS TEXT), COUNT(*) - ? FROM diagnostics GROUP BY run_id HAVING COUNT(*) > ?",
+            (MAX_DIAGNOSTIC_ROWS, MAX_DIAGNOSTIC_ROWS)):
+        if extra > 0 and run_id in runs:
+            skip(run_id, f"a row beyond the first {MAX_DIAGNOSTIC_ROWS} of the run", extra)
+    diagnostics: dict[str, dict[str | None, dict[str, DiagnosticSeries]]] = {}
+    for run_id, run_points in points.items():
+        by_task = diagnostics.setdefault(run_id, {})
+        for (task, name), values in sorted(run_points.items(), key=lambda item: (item[0][0] or "", item[0][1])):
+            generations = np.array(sorted(values), dtype=np.int64)
+            by_task.setdefault(task, {})[name] = DiagnosticSeries(
+                generations, np.array([values[g] for g in generations], dtype=np.float64))
+    notes = {
+        run_id: [f"{path.name}: run {run_id}: {count} diagnostic {'entry' if count == 1 else 'entries'} with {why} "
+                 "skipped." for why, count in sorted(counts.items())]
+        for run_id, counts in problems.items()
+    }
+    return diagnostics, notes
+
+
+def _diagnostic_number(item: object) -> float | None:
+    """A reported value as a plottable number: NaN for ``null``; ``None`` for anything not a finite number."""
+    if item is None:
+        return math.nan
+    if isinstance(item, bool) or not isinstance(item, (int, float)):
+        return None
+    try:
+        number = float(item)
+    except OverflowError:
+        return None
+    return number if math.isfinite(number) else None
 
 
 _STATUS_PREFERENCE = {status: rank for rank, status in enumerate(("running", "failed", "stalled", "finished"))}

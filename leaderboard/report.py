@@ -9,9 +9,11 @@ Layout of the output folder (one sub-folder per comparison key, named by :func:`
     <key>/figures/{aggregates,profiles,improvement,ecdf}.{png,svg}     intervals and aggregates
     <key>/figures/task-<task>.png, designs-<task>.png, archive-<task>.png   (per task, for the site)
     <key>/figures/pilot-tsne.{png,svg}                      (with --tsne)
+    <key>/figures/diagnostics-<method>.{png,svg}   what each method's optimizer reported per generation
     <key>/data/curves.csv          the curves behind the figures: task, method, evaluations, mean, band
     <key>/data/run-results.csv     one row per run and task: final best, normalised score, QD, cost
     <key>/data/profiles.csv, ecdf.csv   the performance profiles and runtime ECDFs behind the figures
+    <key>/data/diagnostics.csv     the diagnostics behind their figures (for methods that reported any)
 """
 
 from __future__ import annotations
@@ -26,6 +28,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 from morphbench.leaderboard import aggregate_plots, plots, summaries
+from morphbench.leaderboard.diagnostics import diagnostics_csv, diagnostics_figure, method_diagnostics
 from morphbench.leaderboard.aggregates import KeyAggregates, key_aggregates
 from morphbench.leaderboard.defaults import (
     ALPHA,
@@ -57,6 +60,10 @@ from morphbench.leaderboard.tables import (
     task_table,
 )
 
+DIAGNOSTICS_CAPTION = ("What each method's optimizer reported per generation (Optimizer.record): one panel per "
+                       "key, one line per task (median over runs with the min-max band), run-wide keys in their "
+                       "own panels; numbers in data/diagnostics.csv.")
+"""The caption of the diagnostics figures, in the report and on the site."""
 TASK_FIGURE_FORMATS: tuple[str, ...] = ("png",)
 """Per-task figures (one task's panels, its best designs) are drawn for pages, in PNG only."""
 
@@ -116,6 +123,8 @@ class KeyReport:
         pvalue_tables: task -> the pairwise p-value tables.
         figures: figure role -> file names (relative to the key folder), e.g. ``curves``.
         task_figures: task -> (figure file, designs figure file, archive figure file).
+        diagnostics: method label -> its diagnostics figure files, for the methods whose optimizer
+            reported diagnostics (:mod:`morphbench.leaderboard.diagnostics`).
         pilot_note: why the pilot analysis is absent, if it was asked for.
         aggregates: the across-task analysis.
         verification: run id -> verification status, for the runs a verification looked at.
@@ -131,6 +140,7 @@ class KeyReport:
     pvalue_tables: dict[str, list[Table]] = field(default_factory=dict)
     figures: dict[str, list[str]] = field(default_factory=dict)
     task_figures: dict[str, tuple[str, str, str]] = field(default_factory=dict)
+    diagnostics: dict[str, list[str]] = field(default_factory=dict)
     pilot_note: str = ""
 
 
@@ -218,6 +228,7 @@ def _write_key(result: KeyResult, out: Path, options: ReportOptions, verificatio
                        ("improvement", aggregate_plots.improvement_figure), ("ecdf", aggregate_plots.ecdf_figure)):
         report.figures[role] = _save(draw(result, aggregates), figures_dir, role, formats)
     _write_data(result, aggregates, folder / "data")
+    _write_diagnostics(report, folder, formats)
     for task in result.tasks:
         stem = file_stem(task)
         (task_file,) = _save(plots.task_figure(result, task), figures_dir, f"task-{stem}", TASK_FIGURE_FORMATS)
@@ -236,6 +247,23 @@ def _write_key(result: KeyResult, out: Path, options: ReportOptions, verificatio
             table.write(tables_dir, TABLE_FORMATS)
             report.tables.append(table)
     return report
+
+
+def _write_diagnostics(report: KeyReport, folder: Path, formats: Sequence[str]) -> None:
+    """One figure per method that reported diagnostics, and ``data/diagnostics.csv`` behind them."""
+    diagnostics = method_diagnostics(report.result)
+    if not diagnostics:
+        return
+    stems: set[str] = set()
+    for label, method in diagnostics.items():
+        stem, number = f"diagnostics-{file_stem(label)}", 1
+        while stem in stems:  # two labels may share a stem only through the hash's prefix: keep files apart
+            number += 1
+            stem = f"diagnostics-{file_stem(label)}-{number}"
+        stems.add(stem)
+        report.diagnostics[label] = _save(diagnostics_figure(method, report.result), folder / "figures", stem, formats)
+    (folder / "data").mkdir(parents=True, exist_ok=True)
+    (folder / "data" / "diagnostics.csv").write_text(diagnostics_csv(diagnostics), encoding="utf-8")
 
 
 def _save(figure: plots.Figure, folder: Path, stem: str, formats: Sequence[str]) -> list[str]:
@@ -325,6 +353,7 @@ def _write_excluded(dataset: Dataset, out: Path) -> None:
 def _markdown_report(dataset: Dataset, reports: list[KeyReport]) -> str:
     lines = ["# morphbench report", "",
              "Stores: " + ", ".join(f"`{escape_markdown(str(p.name))}`" for p in dataset.stores), ""]
+    lines += [f"- {escape_markdown(note)}" for note in dataset.notes] + ([""] if dataset.notes else [])
     if not reports:
         lines += ["No finished or stalled run to rank.", ""]
     for report in reports:
@@ -333,6 +362,11 @@ def _markdown_report(dataset: Dataset, reports: list[KeyReport]) -> str:
         for role, names in report.figures.items():
             png = next((n for n in names if n.endswith(".png")), names[0])
             lines += [f"![{role}]({report.folder}/{png})", ""]
+        if report.diagnostics:
+            lines += ["### Optimizer diagnostics", "", escape_markdown(DIAGNOSTICS_CAPTION), ""]
+            for label, names in report.diagnostics.items():
+                png = next((n for n in names if n.endswith(".png")), names[0])
+                lines += [f"![diagnostics of {escape_markdown(label)}]({report.folder}/{png})", ""]
         if report.pilot_note:
             lines += [f"Pilot analysis not drawn: {escape_markdown(report.pilot_note)}", ""]
         if report.statistics.critical_difference is None:

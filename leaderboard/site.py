@@ -3,8 +3,9 @@
 The site is the report (:mod:`morphbench.leaderboard.report`: tables in every format and the
 figures) plus HTML pages::
 
-    index.html                     overall ranking per comparison key, paper figures, all tables,
-                                   links to the task pages and to every table's CSV and JSON
+    index.html                     overall ranking per comparison key, paper figures, the optimizers'
+                                   diagnostics figures, all tables, links to the task pages and to
+                                   every table's CSV and JSON
     style.css
     <key>/task-<task>.html         one task: its table, gallery (best designs in their world, the top
                                    few animated), curves, boxplot, diversity, best designs, archive
@@ -28,7 +29,13 @@ from urllib.parse import quote
 from morphbench.leaderboard.loading import Dataset
 from morphbench.leaderboard.naming import file_stem
 from morphbench.leaderboard.gallery import Gallery, render_gallery
-from morphbench.leaderboard.report import KeyReport, ReportOptions, build_report, comparison_note
+from morphbench.leaderboard.report import (
+    DIAGNOSTICS_CAPTION,
+    KeyReport,
+    ReportOptions,
+    build_report,
+    comparison_note,
+)
 from morphbench.leaderboard.tables import Table, format_number
 
 CONTENT_SECURITY_POLICY = "script-src 'none'; object-src 'none'; base-uri 'none'; form-action 'none'"
@@ -159,6 +166,8 @@ def _index_page(dataset: Dataset, reports: list[KeyReport]) -> str:
     if len(reports) > 1:
         body.append("<nav>" + "".join(f'<a href="#{html.escape(r.folder)}">{html.escape(r.result.key.label())}</a>'
                                       for r in reports) + "</nav>")
+    if dataset.notes:
+        body.append('<ul class="note">' + "".join(f"<li>{html.escape(n)}</li>" for n in dataset.notes) + "</ul>")
     if not reports:
         body.append("<p>No finished or stalled run to rank.</p>")
     for number, report in enumerate(reports):
@@ -180,6 +189,11 @@ def _index_page(dataset: Dataset, reports: list[KeyReport]) -> str:
         for role, names in report.figures.items():
             png = next((n for n in names if n.endswith(".png")), names[0])
             body.append(_figure(prefix + png, role, _FIGURE_CAPTIONS.get(role, role)))
+        if report.diagnostics:
+            body.append("<h3>Optimizer diagnostics</h3>")
+            for label, names in report.diagnostics.items():
+                png = next((n for n in names if n.endswith(".png")), names[0])
+                body.append(_figure(prefix + png, f"diagnostics of {label}", f"{label}: {DIAGNOSTICS_CAPTION}"))
         body.append("<h3>Tasks</h3><ul>")
         for task, task_result in result.tasks.items():
             best = format_number(task_result.best_known)

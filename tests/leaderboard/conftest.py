@@ -105,14 +105,35 @@ HOSTILE_TASK = "<img src=x onerror=alert(2)>"
 
 
 def write_small_benchmark(path: Path) -> None:
-    """Three methods (one with a hostile name) on two tasks plus a hostile task, two seeds, budget 12."""
+    """Three methods (one with a hostile name) on two tasks plus a hostile task, two seeds, budget 12.
+
+    The hostile method's runs report diagnostics (:func:`write_diagnostics`); the first one also
+    holds a diagnostics row that is not JSON.
+    """
     skills = {"ga": 0.0, "bo": 1.0, HOSTILE_OPTIMIZER: 2.0}
     for seed in range(2):
         for name, skill in skills.items():
             fitness = {task: [skill + 0.1 * i + 0.05 * seed + offset for i in range(12)]
                        for offset, task in enumerate(("Walker-v0", "Climber-v0", HOSTILE_TASK))}
-            write_run(path, name, fitness, seed=seed)
+            spec = write_run(path, name, fitness, seed=seed)
+            if name == HOSTILE_OPTIMIZER:
+                write_diagnostics(path, spec, seed)
+                if seed == 0:
+                    db = sqlite3.connect(path)
+                    with db:
+                        db.execute("INSERT INTO diagnostics VALUES (?, 99, '', '{not json')", (spec.run_id,))
+                    db.close()
     write_run(path, "ga", {"Walker-v0": [0.0]}, seed=9, budget=12, status="running")
+
+
+def write_diagnostics(path: Path, spec: RunSpec, seed: int, generations: int = 6) -> None:
+    """Diagnostics as an optimizer reports them through ``Optimizer.record``: per task ``spread``
+    (``generation + seed``, ``null`` in generation 0) and run-wide ``<loss>`` (``1 / (generation + 1)``)."""
+    with RunStore(path) as store:
+        for generation in range(generations):
+            for task in spec.tasks:
+                store.add_diagnostics(spec.run_id, generation, task, {"spread": generation + seed or None})
+            store.add_diagnostics(spec.run_id, generation, None, {"<loss>": 1.0 / (generation + 1)})
 
 
 @pytest.fixture(scope="session")
