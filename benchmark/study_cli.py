@@ -7,7 +7,11 @@
 
 ``run`` scores the shipped design sample under the study's protocols through the ordinary
 harness into a run store; re-running it resumes, and finished runs are not repeated. ``report``
-writes the table (Markdown, JSON) and the figure. ``sample`` draws a new sample (the shipped one
+writes the table (Markdown, JSON) and the figure; each JSON row names the protocol, its parameters,
+the task version and the simulator version the study's runs recorded, so the leaderboard can state
+each task's agreement for exactly the protocol its runs used (the package ships a copy as
+``morphbench/leaderboard/protocol_fidelity.json``: regenerate it with ``bench study report --store
+studies/protocol-study.sqlite --out DIR`` and copy ``DIR/protocol-fidelity.json`` there). ``sample`` draws a new sample (the shipped one
 was drawn with its defaults); it is only needed to change the study itself.
 """
 

@@ -75,6 +75,9 @@ def _add_options(parser: argparse.ArgumentParser) -> None:
                              "every run of every method pooled ('pooled')")
     parser.add_argument("--tsne", nargs="+", default=[], metavar="METHOD",
                         help="pilot analysis: embed the top 10 %% designs of these methods per task with t-SNE")
+    parser.add_argument("--fidelity", type=Path, default=None, metavar="FILE",
+                        help="protocol-fidelity study whose agreement with the paper preset the tables state per "
+                             "task (bench study report's protocol-fidelity.json; default: the one shipped)")
     parser.add_argument("--verify", type=int, default=None, metavar="N",
                         help="first re-simulate N records of every run (bench verify) and mark each run verified, "
                              "unverified or failed")
@@ -86,7 +89,8 @@ def _options(args: argparse.Namespace) -> ReportOptions:
     site = {"gallery": not args.no_gallery, "animations": args.animations} if hasattr(args, "animations") else {}
     return ReportOptions(fractions=tuple(args.fractions), top_percents=tuple(args.top_percent), alpha=args.alpha,
                          confidence=args.confidence, figure_formats=tuple(args.formats),
-                         tsne_methods=tuple(args.tsne), diversity_pooling=args.diversity_pooling, **site)
+                         tsne_methods=tuple(args.tsne), diversity_pooling=args.diversity_pooling,
+                         fidelity=args.fidelity, **site)
 
 
 def _command(name: str, action: Callable[[argparse.Namespace], str]) -> Callable[[argparse.Namespace], int]:

@@ -14,12 +14,23 @@ reports, against the reference protocol (the paper's PPO preset) on the designs 
 
 Records are read through :class:`morphbench.store.RunStore` (schema and types checked); the
 protocol of a run is identified by the caller's labels, since the same protocol may appear with
-several parameter sets (``ppo`` at its default and as the paper preset).
+several parameter sets (``ppo`` at its default and as the paper preset). Each row of the table
+also carries what the study's runs recorded of the protocol (its registry name and its
+parameters as canonical JSON, as :class:`morphbench.leaderboard.loading.ComparisonKey` holds
+them), the task version and the simulator version, so that a leaderboard can find the row of
+exactly the protocol, task and simulator its runs used.
+
+The study's result ships with the package (:data:`SHIPPED_STUDY`, written by ``bench study
+report`` and copied here); :func:`load_study` reads it, or another study file, for the
+leaderboard's tables. Two rules turn a row into a verdict, each defined once here:
+:data:`AGREEMENT_THRESHOLD` (:func:`discriminates`) and :data:`DEFAULT_SPEARMAN_BAR`
+(:func:`is_close`).
 """
 
 from __future__ import annotations
 
 import html
+import importlib.resources
 import json
 import math
 import os
@@ -31,7 +42,8 @@ from typing import Any
 import numpy as np
 from scipy import stats
 
-from morphbench.store import RunStore
+from morphbench.leaderboard.loading import UNKNOWN_VERSION, ComparisonKey
+from morphbench.store import RunStore, canonical_json
 
 BOOTSTRAP_RESAMPLES = 2000
 """Resamples of each bootstrap interval."""
@@ -46,6 +58,22 @@ ENV_STEPS_KEY = "env_steps"
 STUDY_OPTIMIZER = "study-sample"
 """The stand-in optimizer whose runs hold the study's scores."""
 
+AGREEMENT_THRESHOLD = 0.0
+"""A task does not discriminate under a protocol when the study's Spearman lower bound is at or below
+this: the interval then holds no agreement at all, so there is no evidence the protocol ranks the
+task's designs as the paper preset does, and a leaderboard column of that task ranks noise."""
+DEFAULT_SPEARMAN_BAR = 0.5
+"""Spearman's rho a protocol must reach against the paper preset on a task to count as close there:
+half-way from no agreement to the same order, the level at which the top designs of one ranking are
+mostly near the top of the other, which is what an optimizer comparison needs; the default protocol
+is the cheapest one that is close on most tasks."""
+SHIPPED_STUDY = "protocol_fidelity.json"
+"""The study's current result, a file of the package ``morphbench.leaderboard`` (``bench study report``'s JSON)."""
+STUDY_FORMAT = 1
+"""Version of the study file's layout (:func:`write_report`, :func:`load_study`)."""
+MAX_STUDY_BYTES = 10_000_000
+"""Largest study file read; a genuine one has a row per task and protocol."""
+
 Labeller = Callable[[str, Mapping[str, Any]], "str | None"]
 """Maps a run's (protocol, protocol parameters) to the study's label of it, or ``None`` to skip the run."""
 
@@ -58,11 +86,19 @@ class Scores:
         fitness: design digits -> fitness (valid, successful evaluations only).
         seconds: mean worker seconds per evaluation.
         env_steps: mean environment steps per evaluation, or ``None`` when not recorded.
+        protocol_name: the protocol's registry name, as the runs recorded it.
+        protocol_params: its parameters as canonical JSON, as the runs recorded them.
+        task_version: the task version the runs recorded.
+        sim_version: the simulator version the runs recorded.
     """
 
     fitness: dict[str, float]
     seconds: float
     env_steps: float | None
+    protocol_name: str = ""
+    protocol_params: str = "{}"
+    task_version: str = UNKNOWN_VERSION
+    sim_version: str = UNKNOWN_VERSION
 
 
 @dataclass(frozen=True)
@@ -81,6 +117,10 @@ class Agreement:
         spread_range: max minus min of that fitness.
         seconds: mean CPU seconds per design.
         env_steps: mean environment steps per design.
+        protocol_name: the protocol's registry name (a :class:`ComparisonKey`'s ``protocol``).
+        protocol_params: its parameters as canonical JSON (a key's ``protocol_params``).
+        task_version: the task version the study's runs recorded.
+        sim_version: the simulator version they recorded (a key's ``sim_version``).
     """
 
     task: str
@@ -98,6 +138,15 @@ class Agreement:
     spread_range: float
     seconds: float
     env_steps: float | None
+    protocol_name: str = ""
+    protocol_params: str = "{}"
+    task_version: str = UNKNOWN_VERSION
+    sim_version: str = UNKNOWN_VERSION
+
+    def matches(self, key: ComparisonKey, task: str, task_version: str) -> bool:
+        """True when this row measured the protocol, parameters and simulator of ``key`` on this task version."""
+        return (self.protocol_name, self.protocol_params, self.sim_version, self.task, self.task_version) == (
+            key.protocol, key.protocol_params, key.sim_version, task, task_version)
 
 
 def read_scores(paths: Sequence[str | os.PathLike[str]], label: Labeller) -> dict[tuple[str, str], Scores]:
@@ -105,11 +154,13 @@ def read_scores(paths: Sequence[str | os.PathLike[str]], label: Labeller) -> dic
 
     Raises:
         morphbench.store.StoreError: a file is not a readable run store.
-        ValueError: two runs give the same (task, label) different fitness for one design.
+        ValueError: two runs give the same (task, label) different fitness for one design, or
+            recorded different protocol parameters, task versions or simulator versions.
     """
     fitness: dict[tuple[str, str], dict[str, float]] = {}
     seconds: dict[tuple[str, str], list[float]] = {}
     steps: dict[tuple[str, str], list[float]] = {}
+    identities: dict[tuple[str, str], tuple[str, str, str, str]] = {}
     for path in paths:
         with RunStore(path, readonly=True) as store:
             for run in store.runs():
@@ -118,6 +169,18 @@ def read_scores(paths: Sequence[str | os.PathLike[str]], label: Labeller) -> dic
                 name = label(run.spec.protocol, run.spec.protocol_params)
                 if name is None:
                     continue
+                for task in run.spec.tasks:
+                    identity = (run.spec.protocol, canonical_json(run.spec.protocol_params),
+                                run.provenance.task_versions.get(task, UNKNOWN_VERSION),
+                                run.provenance.sim_version or UNKNOWN_VERSION)
+                    known_identity = identities.setdefault((task, name), identity)
+                    if known_identity != identity:
+                        raise ValueError(
+                            f"{path}: run {run.run_id} scored {task} under {name} with protocol {identity[0]} "
+                            f"{identity[1]}, task version {identity[2]}, simulator {identity[3]}; another run with "
+                            f"{known_identity[0]} {known_identity[1]}, task version {known_identity[2]}, simulator "
+                            f"{known_identity[3]}: report such runs from separate stores"
+                        )
                 for record in store.evaluations(run.run_id):
                     if not record.valid or record.error is not None:
                         continue
@@ -139,6 +202,8 @@ def read_scores(paths: Sequence[str | os.PathLike[str]], label: Labeller) -> dic
             fitness=values,
             seconds=float(np.mean(seconds[key])),
             env_steps=float(np.mean(steps[key])) if len(steps.get(key, [])) == len(values) else None,
+            protocol_name=identities[key][0], protocol_params=identities[key][1],
+            task_version=identities[key][2], sim_version=identities[key][3],
         )
         for key, values in fitness.items()
     }
@@ -201,6 +266,8 @@ def agreement(task: str, protocol: str, scores: Scores, reference: Scores | None
         kendall=tau, kendall_low=tau_ci[0], kendall_high=tau_ci[1],
         top_overlap=overlap, spread_std=float(np.std(values)), spread_range=float(np.ptp(values)),
         seconds=scores.seconds, env_steps=scores.env_steps,
+        protocol_name=scores.protocol_name, protocol_params=scores.protocol_params,
+        task_version=scores.task_version, sim_version=scores.sim_version,
     )
 
 
@@ -281,6 +348,127 @@ def figure(scores: Mapping[tuple[str, str], Scores], protocols: Sequence[str], r
     return fig
 
 
+def study_data(rows: Sequence[Agreement], reference: str) -> dict[str, Any]:
+    """The study's table as the JSON data of ``protocol-fidelity.json`` (what :func:`load_study` reads)."""
+    return {"format": STUDY_FORMAT, "reference": reference, "interval": INTERVAL,
+            "bootstrap_resamples": BOOTSTRAP_RESAMPLES, "rows": [asdict(row) for row in rows]}
+
+
+_TEXT_FIELDS = ("task", "protocol", "protocol_name", "protocol_params", "task_version", "sim_version")
+_COUNT_FIELDS = ("designs", "common")
+_OPTIONAL_NUMBERS = ("spearman", "spearman_low", "spearman_high", "kendall", "kendall_low", "kendall_high",
+                     "top_overlap", "env_steps")
+_NUMBERS = ("spread_std", "spread_range", "seconds")
+
+
+@dataclass(frozen=True)
+class Study:
+    """A protocol-fidelity study's result, as the leaderboard reads it.
+
+    Attributes:
+        reference: the label of the protocol every row was compared with (the paper preset).
+        rows: one :class:`Agreement` per task and protocol.
+        source: where it was read from (for the tables' notes).
+    """
+
+    reference: str
+    rows: tuple[Agreement, ...]
+    source: str
+
+    def find(self, key: ComparisonKey, task: str, task_version: str) -> Agreement | None:
+        """The row of exactly ``key``'s protocol, parameters and simulator on this task version, or ``None``."""
+        return next((row for row in self.rows if row.matches(key, task, task_version)), None)
+
+
+def load_study(path: str | os.PathLike[str] | None = None) -> Study:
+    """Read a study file (``bench study report``'s ``protocol-fidelity.json``); the shipped one by default.
+
+    Raises:
+        ValueError: the file cannot be read or is not a study of this format (names the file and the problem).
+    """
+    if path is None:
+        resource = importlib.resources.files("morphbench.leaderboard").joinpath(SHIPPED_STUDY)
+        source, opener = f"the shipped study ({SHIPPED_STUDY})", resource.open
+    else:
+        source, opener = Path(path).name, Path(path).open
+    try:
+        with opener("rb") as handle:
+            raw = handle.read(MAX_STUDY_BYTES + 1)
+    except OSError as error:
+        raise ValueError(f"{source}: cannot read the protocol-fidelity study ({error.strerror or error})") from None
+    if len(raw) > MAX_STUDY_BYTES:
+        raise ValueError(f"{source}: a protocol-fidelity study is at most {MAX_STUDY_BYTES} bytes")
+    try:
+        data = json.loads(raw, parse_constant=_refuse_json_constant)
+    except (ValueError, RecursionError) as error:
+        raise ValueError(f"{source}: not a protocol-fidelity study ({type(error).__name__}: not JSON data); "
+                         "write one with `bench study report`") from None
+    if not isinstance(data, dict) or data.get("format") != STUDY_FORMAT or not isinstance(data.get("rows"), list) \
+            or not isinstance(data.get("reference"), str):
+        raise ValueError(f"{source}: not a protocol-fidelity study of format {STUDY_FORMAT} (an object with "
+                         "format, reference and rows); write one with `bench study report`")
+    rows = []
+    for number, item in enumerate(data["rows"]):
+        try:
+            rows.append(_study_row(item))
+        except (TypeError, ValueError, KeyError) as error:
+            raise ValueError(f"{source}: row {number} is malformed ({error})") from None
+    seen: set[tuple[str, ...]] = set()
+    for row in rows:
+        identity = (row.protocol_name, row.protocol_params, row.sim_version, row.task, row.task_version)
+        if identity in seen:
+            raise ValueError(f"{source}: two rows for {row.task} version {row.task_version} under {row.protocol_name} "
+                             f"{row.protocol_params}, simulator {row.sim_version}")
+        seen.add(identity)
+    return Study(data["reference"], tuple(rows), source)
+
+
+def _refuse_json_constant(name: str) -> float:
+    raise ValueError(f"JSON constant {name} is not data")
+
+
+def _study_row(item: Any) -> Agreement:
+    """One row of a study file, every field checked (``ValueError``/``TypeError``/``KeyError`` naming it)."""
+    if not isinstance(item, dict):
+        raise TypeError("not an object")
+    values: dict[str, Any] = {}
+    for name in _TEXT_FIELDS:
+        if not isinstance(item[name], str):
+            raise TypeError(f"{name} is not text")
+        values[name] = item[name]
+    values["protocol_params"] = canonical_json(json.loads(values["protocol_params"]))
+    for name in _COUNT_FIELDS:
+        if isinstance(item[name], bool) or not isinstance(item[name], int) or item[name] < 0:
+            raise ValueError(f"{name} is not a count")
+        values[name] = item[name]
+    for name in (*_OPTIONAL_NUMBERS, *_NUMBERS):
+        value = item[name] if name in _NUMBERS else item.get(name)
+        if value is None and name in _OPTIONAL_NUMBERS:
+            values[name] = None
+            continue
+        if isinstance(value, bool) or not isinstance(value, (int, float)) or not math.isfinite(value):
+            raise ValueError(f"{name} is not a finite number")
+        values[name] = float(value)
+    return Agreement(**values)
+
+
+def discriminates(row: Agreement | None) -> bool | None:
+    """Whether the protocol of ``row`` discriminates designs on its task (:data:`AGREEMENT_THRESHOLD`).
+
+    ``None`` when not measured (no row, or the reference scored too few designs for a correlation);
+    ``False`` when the correlation was measured but its lower bound is at or below the threshold (or
+    there is no interval: no evidence of agreement either).
+    """
+    if row is None or row.spearman is None:
+        return None
+    return row.spearman_low is not None and row.spearman_low > AGREEMENT_THRESHOLD
+
+
+def is_close(row: Agreement | None) -> bool:
+    """True when the protocol of ``row`` ranks its task's designs close to the reference (:data:`DEFAULT_SPEARMAN_BAR`)."""
+    return row is not None and row.spearman is not None and row.spearman >= DEFAULT_SPEARMAN_BAR
+
+
 def write_report(
     paths: Sequence[str | os.PathLike[str]], out: str | os.PathLike[str], label: Labeller,
     protocols: Sequence[str], reference: str,
@@ -298,7 +486,7 @@ def write_report(
         "common designs or a constant fitness.\n\n" + markdown_table(rows, reference)
     )
     data = folder / "protocol-fidelity.json"
-    data.write_text(json.dumps([asdict(row) for row in rows], indent=1, sort_keys=True) + "\n")
+    data.write_text(json.dumps(study_data(rows, reference), indent=1, sort_keys=True) + "\n")
     picture = folder / "protocol-fidelity.png"
     figure(scores, protocols, reference).savefig(picture, dpi=110, metadata={"Software": None})
     return [markdown, data, picture]

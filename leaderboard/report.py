@@ -28,6 +28,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 from morphbench.leaderboard import aggregate_plots, plots, summaries
+from morphbench.leaderboard.agreement import annotate, annotate_task_table, task_agreements
 from morphbench.leaderboard.diagnostics import diagnostics_csv, diagnostics_figure, method_diagnostics
 from morphbench.leaderboard.aggregates import KeyAggregates, key_aggregates
 from morphbench.leaderboard.defaults import (
@@ -44,6 +45,7 @@ from morphbench.leaderboard.loading import UNKNOWN_VERSION, ComparisonKey, Datas
 from morphbench.leaderboard.metrics import KeyResult, analyse, check_metric_options
 from morphbench.leaderboard.naming import file_stem
 from morphbench.leaderboard.pilot import PilotError, overlap_table, pilot_analysis, pilot_figure
+from morphbench.leaderboard.protocol_fidelity import Study, load_study
 from morphbench.leaderboard.statistics import TESTED_METRICS, KeyStatistics, key_statistics
 from morphbench.leaderboard.tables import (
     TABLE_FORMATS,
@@ -83,6 +85,9 @@ class ReportOptions:
             (every run of every method pooled, the previous leaderboard's choice).
         gallery: draw each task's best designs in its world (site only; needs the tasks installed).
         animations: best designs per task whose recorded controller is animated (site only; 0: none).
+        fidelity: the protocol-fidelity study file whose agreement with the paper preset the tables
+            state per task (``bench study report``'s ``protocol-fidelity.json``); ``None``: the one
+            shipped with the package.
     """
 
     fractions: Sequence[float] = REACH_FRACTIONS
@@ -94,6 +99,7 @@ class ReportOptions:
     diversity_pooling: str = POOL_RUNS
     gallery: bool = True
     animations: int = ANIMATED_DESIGNS
+    fidelity: str | os.PathLike[str] | None = None
 
     def __post_init__(self) -> None:
         check_metric_options(self.fractions, self.top_percents, self.diversity_pooling)
@@ -169,22 +175,25 @@ def build_report(dataset: Dataset, out: str | os.PathLike[str], options: ReportO
         One :class:`KeyReport` per comparison key.
 
     Raises:
-        ValueError: a verification status is not one of the three.
+        ValueError: a verification status is not one of the three, or the fidelity study file is
+            unreadable or malformed.
     """
     options = options or ReportOptions()
     statuses = check_verification(verification)
+    study = load_study(options.fidelity)
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
     reports = []
     for result in analyse(dataset, options.fractions, options.top_percents, options.confidence,
                           options.diversity_pooling):
-        reports.append(_write_key(result, out, options, statuses))
+        reports.append(_write_key(result, out, options, statuses, study))
     _write_excluded(dataset, out)
     (out / "report.md").write_text(_markdown_report(dataset, reports), encoding="utf-8")
     return reports
 
 
-def _write_key(result: KeyResult, out: Path, options: ReportOptions, verification: dict[str, str]) -> KeyReport:
+def _write_key(result: KeyResult, out: Path, options: ReportOptions, verification: dict[str, str],
+               study: Study) -> KeyReport:
     statistics = key_statistics(result, options.alpha)
     aggregates = key_aggregates(result, options.confidence)
     run_ids = {run.run_id for run in result.runs}
@@ -211,8 +220,12 @@ def _write_key(result: KeyResult, out: Path, options: ReportOptions, verificatio
     report.tables += [metric_table(result, statistics, metric, options.alpha) for metric in result.metrics]
     report.tables += [rank_table(result, metric) for metric in result.metrics]
     report.tables.append(runs_table(result, report.verification))
+    agreements = task_agreements(result, study)
+    for table in report.tables:
+        annotate(table, result, agreements, study)
     for task in result.tasks:
         report.task_tables[task] = task_table(result, statistics, task, options.alpha)
+        annotate_task_table(report.task_tables[task], agreements[task], result, study)
         report.pvalue_tables[task] = [pvalue_table(result, statistics, task, metric) for metric in TESTED_METRICS]
     for table in [*report.tables, *report.task_tables.values(), *(t for ts in report.pvalue_tables.values() for t in ts)]:
         table.write(tables_dir, TABLE_FORMATS)
@@ -244,6 +257,7 @@ def _write_key(result: KeyResult, out: Path, options: ReportOptions, verificatio
         else:
             report.figures["pilot-tsne"] = _save(pilot_figure(pilot), figures_dir, "pilot-tsne", formats)
             table = overlap_table(pilot, result)
+            annotate(table, result, agreements, study)
             table.write(tables_dir, TABLE_FORMATS)
             report.tables.append(table)
     return report

@@ -1,7 +1,9 @@
 """Result tables and their Markdown, CSV, LaTeX (booktabs), HTML and JSON forms.
 
 A :class:`Table` holds rows of :class:`Cell` (the shown text, the number behind it and its
-marks: the best entry of each column, and entries significantly worse than that best one).
+marks: the best entry of each column, and entries significantly worse than that best one), and
+below the methods, footer rows that describe the columns themselves (the protocol's agreement
+with the paper preset on each task, where a task it does not discriminate is marked).
 Every table carries notes naming the protocol, budget, design shape, seeds and morphbench
 version of the runs it comes from. Texts from the stores (method and task names) are escaped
 for every format: HTML-escaped in HTML and Markdown, LaTeX-escaped in LaTeX, and guarded
@@ -38,6 +40,9 @@ WORSE_MARK = "†"
 """Marks an entry worse than its column's best with a Holm-corrected rank-sum p below ALPHA."""
 THIN_MARK = "‡"
 """Marks an entry resting on fewer than MIN_RUNS_FOR_INTERVALS runs: its interval understates the uncertainty."""
+UNDISCRIMINATING_MARK = "§"
+"""Marks a task column whose protocol does not discriminate designs there (see
+:data:`morphbench.leaderboard.protocol_fidelity.AGREEMENT_THRESHOLD`)."""
 THIN_LEGEND = (f"{THIN_MARK}: fewer than {MIN_RUNS_FOR_INTERVALS} runs; a bootstrap over so few runs cannot show "
                "variation they did not see, so the interval is too narrow: run more seeds.")
 AVERAGE_RANK = "avg. rank"
@@ -67,6 +72,8 @@ class Cell:
         best: the best entry of its column.
         worse: significantly worse than the best entry of its column.
         thin: rests on fewer runs than an interval needs (:data:`MIN_RUNS_FOR_INTERVALS`).
+        undiscriminating: a footer cell of a task whose protocol does not discriminate designs
+            there (:data:`UNDISCRIMINATING_MARK`).
     """
 
     text: str
@@ -74,10 +81,12 @@ class Cell:
     best: bool = False
     worse: bool = False
     thin: bool = False
+    undiscriminating: bool = False
 
     def marks(self) -> str:
-        """The cell's marks as words: ``best``, ``worse``, ``thin``, space-separated."""
-        return " ".join(name for name, on in (("best", self.best), ("worse", self.worse), ("thin", self.thin)) if on)
+        """The cell's marks as words: ``best``, ``worse``, ``thin``, ``undiscriminating``, space-separated."""
+        return " ".join(name for name, on in (("best", self.best), ("worse", self.worse), ("thin", self.thin),
+                                              ("undiscriminating", self.undiscriminating)) if on)
 
 
 @dataclass
@@ -90,6 +99,7 @@ class Table:
         header: the row-label column's name followed by the column names.
         rows: ``(row label, cells)``, one cell per column.
         notes: provenance and legend, one sentence each.
+        footer: ``(row label, cells)`` shown after the methods: rows about the columns, not methods.
     """
 
     name: str
@@ -97,6 +107,7 @@ class Table:
     header: list[str]
     rows: list[tuple[str, list[Cell]]]
     notes: list[str] = field(default_factory=list)
+    footer: list[tuple[str, list[Cell]]] = field(default_factory=list)
 
     def to_markdown(self) -> str:
         """A GitHub-flavoured Markdown table with a bold best entry per column and the notes below."""
@@ -106,25 +117,28 @@ class Table:
         def cell(c: Cell) -> str:
             text = escape_markdown(c.text)
             text = f"**{text}**" if c.best else text
-            return text + (WORSE_MARK if c.worse else "") + (THIN_MARK if c.thin else "")
+            return (text + (WORSE_MARK if c.worse else "") + (THIN_MARK if c.thin else "")
+                    + (UNDISCRIMINATING_MARK if c.undiscriminating else ""))
 
         lines = [f"**{escape_markdown(self.title)}**", "", row([escape_markdown(h) for h in self.header]),
                  row(["---"] + ["---:"] * (len(self.header) - 1))]
         lines += [row([escape_markdown(label)] + [cell(c) for c in cells]) for label, cells in self.rows]
+        lines += [row([f"*{escape_markdown(label)}*"] + [cell(c) for c in cells]) for label, cells in self.footer]
         for note in self.notes:
             lines += ["", escape_markdown(note)]
         return "\n".join(lines) + "\n"
 
     def to_csv(self) -> str:
-        """CSV: the row label, then per column its number and its marks (``best``, ``worse``, ``thin``).
+        """CSV: the row label, then per column its number and its marks (``best``, ``worse``, ``thin``,
+        ``undiscriminating``).
 
-        The notes follow as ``# ``-prefixed lines after the data.
+        The footer rows follow the methods' rows; the notes follow as ``# ``-prefixed lines after the data.
         """
         out = io.StringIO()
         writer = csv.writer(out, lineterminator="\n")
         writer.writerow([safe_csv_text(self.header[0])]
                         + [safe_csv_text(f"{h}{suffix}") for h in self.header[1:] for suffix in ("", " mark")])
-        for label, cells in self.rows:
+        for label, cells in [*self.rows, *self.footer]:
             values: list[str] = [safe_csv_text(label)]
             for c in cells:
                 values.append("" if c.value is None else repr(float(c.value)))
@@ -141,7 +155,8 @@ class Table:
         def cell(c: Cell) -> str:
             text = escape_latex(c.text)
             text = rf"\textbf{{{text}}}" if c.best else text
-            return text + (r"$^{\dagger}$" if c.worse else "") + (r"$^{\ddagger}$" if c.thin else "")
+            return (text + (r"$^{\dagger}$" if c.worse else "") + (r"$^{\ddagger}$" if c.thin else "")
+                    + (r"$^{\S}$" if c.undiscriminating else ""))
 
         lines = [
             r"\begin{table}[t]", r"\centering",
@@ -150,6 +165,10 @@ class Table:
             " & ".join(escape_latex(h) for h in self.header) + r" \\", r"\midrule",
         ]
         lines += [" & ".join([escape_latex(label)] + [cell(c) for c in cells]) + r" \\" for label, cells in self.rows]
+        if self.footer:
+            lines.append(r"\midrule")
+            lines += [" & ".join([rf"\textit{{{escape_latex(label)}}}"] + [cell(c) for c in cells]) + r" \\"
+                      for label, cells in self.footer]
         lines += [r"\bottomrule", r"\end{tabular}", r"\end{table}"]
         return "\n".join(lines) + "\n"
 
@@ -168,6 +187,8 @@ class Table:
                 text += f'<sup title="worse than the best (p &lt; {ALPHA:g})">{WORSE_MARK}</sup>'
             if c.thin:
                 text += f'<sup title="fewer than {MIN_RUNS_FOR_INTERVALS} runs">{THIN_MARK}</sup>'
+            if c.undiscriminating:
+                text += f'<sup title="the protocol does not discriminate designs here">{UNDISCRIMINATING_MARK}</sup>'
             class_attribute = f' class="{" ".join(classes)}"' if classes else ""
             return f"<td{class_attribute}>{text}</td>"
 
@@ -176,6 +197,9 @@ class Table:
                  "<tbody>"]
         for label, cells in self.rows:
             lines.append(f'<tr><th scope="row">{html.escape(label)}</th>' + "".join(cell(c) for c in cells) + "</tr>")
+        for label, cells in self.footer:
+            lines.append(f'<tr class="about-columns"><th scope="row"><em>{html.escape(label)}</em></th>'
+                         + "".join(cell(c) for c in cells) + "</tr>")
         lines.append("</tbody>")
         if self.notes:
             notes = "<br>".join(html.escape(n) for n in self.notes)
@@ -184,17 +208,22 @@ class Table:
         return "\n".join(lines) + "\n"
 
     def to_json(self) -> dict[str, Any]:
-        """Plain data: title, header, rows (label and cells with text, value, best, worse), notes."""
+        """Plain data: title, header, rows and footer rows (label and cells with text, value and marks), notes."""
+        def rows(items: list[tuple[str, list[Cell]]]) -> list[dict[str, Any]]:
+            return [
+                {"label": label, "cells": [
+                    {"text": c.text, "value": None if c.value is None or not math.isfinite(c.value) else c.value,
+                     "best": c.best, "worse": c.worse, "thin": c.thin, "undiscriminating": c.undiscriminating}
+                    for c in cells]}
+                for label, cells in items
+            ]
+
         return {
             "name": self.name,
             "title": self.title,
             "header": list(self.header),
-            "rows": [
-                {"label": label, "cells": [
-                    {"text": c.text, "value": None if c.value is None or not math.isfinite(c.value) else c.value,
-                     "best": c.best, "worse": c.worse, "thin": c.thin} for c in cells]}
-                for label, cells in self.rows
-            ],
+            "rows": rows(self.rows),
+            "footer": rows(self.footer),
             "notes": list(self.notes),
         }
 

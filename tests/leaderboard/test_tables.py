@@ -97,7 +97,8 @@ def test_json_is_plain_data(final_best_table):
     data = json.loads(json.dumps(final_best_table.to_json()))
     assert data["rows"][1]["label"] == "ga"
     assert data["rows"][1]["cells"][1] == {"text": "12 ± 1.6", "value": 12.0, "best": True, "worse": False,
-                                             "thin": False}
+                                             "thin": False, "undiscriminating": False}
+    assert data["footer"] == []
 
 
 def test_write_every_format(final_best_table, tmp_path):
