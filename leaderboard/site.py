@@ -53,6 +53,7 @@ th[scope=row], thead th:first-child { text-align: left; white-space: nowrap; }
 thead th { border-bottom: 2px solid #444; }
 tfoot td { text-align: left; font-size: 0.8rem; color: #555; border: none; }
 td.best { background: #e8f4e8; }
+tr.about-columns th, tr.about-columns td { border-top: 2px solid #999; font-size: 0.8rem; color: #333; }
 sup { color: #b00; }
 figure { margin: 1rem 0; }
 figure img { max-width: 100%; height: auto; border: 1px solid #eee; }
