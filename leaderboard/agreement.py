@@ -8,7 +8,7 @@ columns gives the study's Spearman rho with its interval and the number of desig
 other parameters or versions is never quoted), and marks with
 :data:`~morphbench.leaderboard.tables.UNDISCRIMINATING_MARK` the tasks where the protocol does not
 discriminate (:func:`~morphbench.leaderboard.protocol_fidelity.discriminates`). A table of one task
-gets the same as a note.
+gets the same as a note, and the overall ranking names the tasks that do not discriminate.
 """
 
 from __future__ import annotations
@@ -79,3 +79,14 @@ def annotate_task_table(table: Table, row: Agreement | None, result: KeyResult, 
     mark = f" {UNDISCRIMINATING_MARK}" if discriminates(row) is False else ""
     table.notes.append(f"{row_label(study).capitalize()} on this task: {agreement_text(row)}{mark}. "
                        + legend(result, study))
+
+
+def note_undiscriminating(table: Table, agreements: dict[str, Agreement | None], study: Study) -> None:
+    """Name, in the notes of a table that averages over tasks (the ranking), the tasks the protocol
+    does not discriminate; nothing when there are none."""
+    tasks = [column for column, row in agreements.items() if discriminates(row) is False]
+    if tasks:
+        table.notes.append(f"{UNDISCRIMINATING_MARK} The protocol does not discriminate designs on "
+                           f"{', '.join(tasks)} (the study's Spearman lower bound against {study.reference} is at "
+                           f"or below {AGREEMENT_THRESHOLD:g}); the averages over tasks include "
+                           f"{'that task' if len(tasks) == 1 else 'those tasks'}: see the tables per task.")

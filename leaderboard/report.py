@@ -28,7 +28,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 from morphbench.leaderboard import aggregate_plots, plots, summaries
-from morphbench.leaderboard.agreement import annotate, annotate_task_table, task_agreements
+from morphbench.leaderboard.agreement import annotate, annotate_task_table, note_undiscriminating, task_agreements
 from morphbench.leaderboard.diagnostics import diagnostics_csv, diagnostics_figure, method_diagnostics
 from morphbench.leaderboard.aggregates import KeyAggregates, key_aggregates
 from morphbench.leaderboard.defaults import (
@@ -223,6 +223,7 @@ def _write_key(result: KeyResult, out: Path, options: ReportOptions, verificatio
     agreements = task_agreements(result, study)
     for table in report.tables:
         annotate(table, result, agreements, study)
+    note_undiscriminating(report.tables[0], agreements, study)
     for task in result.tasks:
         report.task_tables[task] = task_table(result, statistics, task, options.alpha)
         annotate_task_table(report.task_tables[task], agreements[task], result, study)

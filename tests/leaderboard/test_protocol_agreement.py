@@ -77,10 +77,10 @@ def _write_study(store: Path, path: Path) -> Path:
 
 def test_every_table_with_task_columns_states_the_agreement_and_marks_the_task_in_every_format(
         sine_store: Path, tmp_path: Path) -> None:
-    from morphbench.leaderboard.agreement import annotate, annotate_task_table, task_agreements
+    from morphbench.leaderboard.agreement import annotate, annotate_task_table, note_undiscriminating, task_agreements
     from morphbench.leaderboard.metrics import analyse
     from morphbench.leaderboard.statistics import key_statistics
-    from morphbench.leaderboard.tables import metric_table, rank_table, task_table
+    from morphbench.leaderboard.tables import metric_table, rank_table, ranking_table, task_table
 
     study = load_study(_write_study(sine_store, tmp_path / "study.json"))
     [result] = analyse(load_stores([sine_store]))
@@ -123,6 +123,11 @@ def test_every_table_with_task_columns_states_the_agreement_and_marks_the_task_i
     assert "12 designs§" in (tmp_path / "ranks-final-best-fitness.md").read_text()
     assert "on this task: 0.12 [-0.31, 0.55], 12 designs §." in climber.notes[-1]
     assert "on this task: 0.71 [0.42, 0.90], 12 designs." in walker.notes[-1]
+    ranking = ranking_table(result)
+    annotate(ranking, result, agreements, study)
+    assert ranking.footer == []  # no task columns
+    note_undiscriminating(ranking, agreements, study)
+    assert ranking.notes[-1].startswith("§ The protocol does not discriminate designs on Climber-v0 (")
 
 
 @pytest.mark.slow
@@ -140,6 +145,8 @@ def test_bench_report_on_a_real_sine_store_shows_the_agreement_and_the_mark(sine
     assert "designs §" not in (tables / "task-Walker-v0.md").read_text()
     report = (out / "report.md").read_text()
     assert r"0.12 \[-0.31, 0.55\], 12 designs§" in report
+    ranking = (tables / "ranking.md").read_text()
+    assert "§ The protocol does not discriminate designs on Climber-v0 (the study's Spearman lower bound" in ranking
 
 
 def test_tasks_the_study_has_not_measured_say_so(sine_store: Path, tmp_path: Path) -> None:
