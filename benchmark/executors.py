@@ -109,6 +109,7 @@ class JobOutcome:
     artifacts: dict[str, bytes] = field(default_factory=dict)
     seconds: float = 0.0
     error: str | None = None
+    cpu_seconds: float | None = None
 
 
 @lru_cache(maxsize=32)
@@ -118,7 +119,7 @@ def _protocol(name: str, params: tuple[tuple[str, Any], ...]) -> Any:
 
 def run_job(job: EvaluationJob) -> JobOutcome:
     """Evaluate one job in this process; an exception becomes an outcome with its traceback."""
-    start = time.perf_counter()
+    start, cpu_start = time.perf_counter(), time.process_time()
     try:
         task = TASKS.get(job.task)
         design = DesignSpace(job.shape).decode(job.design)
@@ -132,9 +133,15 @@ def run_job(job: EvaluationJob) -> JobOutcome:
         fitness = float(evaluation.fitness)
         if not np.isfinite(fitness):
             raise ValueError(f"evaluation returned a non-finite fitness ({fitness})")
-        return JobOutcome(fitness, evaluation.info, evaluation.artifacts, time.perf_counter() - start)
+        return JobOutcome(
+            fitness, evaluation.info, evaluation.artifacts, time.perf_counter() - start,
+            cpu_seconds=time.process_time() - cpu_start,
+        )
     except Exception:
-        return JobOutcome(None, seconds=time.perf_counter() - start, error=traceback.format_exc(limit=-4).strip())
+        return JobOutcome(
+            None, seconds=time.perf_counter() - start, error=traceback.format_exc(limit=-4).strip(),
+            cpu_seconds=time.process_time() - cpu_start,
+        )
 
 
 def timed_out(job: EvaluationJob, seconds: float) -> JobOutcome:

@@ -577,6 +577,7 @@ class _Run:
             placeholder.fitness = outcome.fitness
             placeholder.info = outcome.info
         placeholder.seconds = outcome.seconds
+        placeholder.cpu_seconds = outcome.cpu_seconds
         return placeholder
 
     def execute(self) -> tuple[str, str | None]:

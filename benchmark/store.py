@@ -10,8 +10,9 @@ Tables (schema version :data:`SCHEMA_VERSION`):
     rejected candidates, surrogate environment steps) and the lease of the process running it.
 ``evaluations``
     one row per charged (task, design) of a run: per-task index in charge order, generation,
-    design digits, fitness, valid, seconds, error, info (JSON). ``(run_id, task, idx)`` and
-    ``(run_id, task, design)`` are both unique.
+    design digits, fitness, valid, seconds (wall time), error, info (JSON), cpu_seconds (the
+    worker's CPU time; NULL where not measured: invalid designs, evaluations recorded before
+    schema 3). ``(run_id, task, idx)`` and ``(run_id, task, design)`` are both unique.
 ``artifacts``
     named binary blobs of an evaluation (e.g. policy weights in ``.npz`` form), committed in the
     same transaction as their evaluation.
@@ -44,7 +45,7 @@ from dataclasses import asdict, dataclass, field
 from pathlib import Path
 from typing import Any
 
-SCHEMA_VERSION = 2
+SCHEMA_VERSION = 3
 BUSY_TIMEOUT_S = 60.0
 """How long a writer waits for another process's write lock before giving up."""
 LEASE_STALE_S = 120.0
@@ -95,6 +96,7 @@ CREATE TABLE IF NOT EXISTS evaluations (
     seconds REAL NOT NULL,
     error TEXT,
     info TEXT NOT NULL,
+    cpu_seconds REAL,
     PRIMARY KEY (run_id, task, idx),
     UNIQUE (run_id, task, design)
 );
@@ -146,7 +148,12 @@ def _migrate_1_to_2(db: sqlite3.Connection) -> None:
         )
 
 
-MIGRATIONS: dict[int, Callable[[sqlite3.Connection], None]] = {1: _migrate_1_to_2}
+def _migrate_2_to_3(db: sqlite3.Connection) -> None:
+    """Schema 2 -> 3: the CPU time of each evaluation (unknown, NULL, for those recorded before)."""
+    db.execute("ALTER TABLE evaluations ADD COLUMN cpu_seconds REAL")
+
+
+MIGRATIONS: dict[int, Callable[[sqlite3.Connection], None]] = {1: _migrate_1_to_2, 2: _migrate_2_to_3}
 """``MIGRATIONS[v]`` brings a store of schema ``v`` to ``v + 1``; tables it adds come from the schema."""
 
 EXPECTED_COLUMNS: dict[str, tuple[str, ...]] = {
@@ -159,11 +166,14 @@ EXPECTED_COLUMNS: dict[str, tuple[str, ...]] = {
     ),
     "evaluations": (
         "run_id", "task", "idx", "generation", "design", "fitness", "valid", "seconds", "error", "info",
+        "cpu_seconds",
     ),
     "artifacts": ("run_id", "task", "design", "name", "data"),
     "diagnostics": ("run_id", "generation", "task", "data"),
     "surrogate_rollouts": ("run_id", "generation", "rollouts", "steps"),
 }
+_EVALUATION_COLUMNS = ", ".join(EXPECTED_COLUMNS["evaluations"])
+"""The ``evaluations`` columns in the order :class:`EvaluationRecord` holds them."""
 
 
 class StoreError(RuntimeError):
@@ -295,6 +305,7 @@ class EvaluationRecord:
         seconds: wall time of the evaluation in its worker.
         error: why the evaluation failed, else ``None``.
         info: JSON data from the evaluation.
+        cpu_seconds: CPU time of the evaluation in its worker, or ``None`` when not measured.
     """
 
     run_id: str
@@ -307,6 +318,7 @@ class EvaluationRecord:
     seconds: float
     error: str | None = None
     info: dict[str, Any] = field(default_factory=dict)
+    cpu_seconds: float | None = None
 
 
 class RunStore:
@@ -545,7 +557,7 @@ class RunStore:
         row = (
             record.run_id, record.task, record.index, record.generation, record.design,
             float(record.fitness), int(bool(record.valid)), float(record.seconds), record.error,
-            canonical_json(record.info),
+            canonical_json(record.info), None if record.cpu_seconds is None else float(record.cpu_seconds),
         )
         with self._write():
             existing = self._db.execute(
@@ -554,7 +566,7 @@ class RunStore:
                 (record.run_id, record.task, record.index, record.design),
             ).fetchall()
             if not existing:
-                self._db.execute("INSERT INTO evaluations VALUES (?, ?, ?, ?, ?, ?, ?, ?, ?, ?)", row)
+                self._db.execute(f"INSERT INTO evaluations ({_EVALUATION_COLUMNS}) VALUES ({', '.join('?' * len(row))})", row)
                 for name, data in (artifacts or {}).items():
                     self._db.execute(
                         "INSERT OR REPLACE INTO artifacts VALUES (?, ?, ?, ?, ?)",
@@ -570,7 +582,7 @@ class RunStore:
 
     def evaluations(self, run_id: str, task: str | None = None) -> list[EvaluationRecord]:
         """The run's evaluations (of one task, or all), ordered by task then index."""
-        query = "SELECT run_id, task, idx, generation, design, fitness, valid, seconds, error, info FROM evaluations WHERE run_id=?"
+        query = f"SELECT {_EVALUATION_COLUMNS} FROM evaluations WHERE run_id=?"
         args: tuple[Any, ...] = (run_id,)
         if task is not None:
             query += " AND task=?"
@@ -587,6 +599,7 @@ class RunStore:
                 run_id=str(row[0]), task=str(row[1]), index=int(row[2]), generation=int(row[3]),
                 design=str(row[4]), fitness=float(row[5]), valid=bool(row[6]), seconds=float(row[7]),
                 error=None if row[8] is None else str(row[8]), info=info,
+                cpu_seconds=None if row[10] is None else float(row[10]),
             )
         except (TypeError, ValueError) as error:
             raise StoreError(f"{self.path}: malformed evaluation {row[1]!r}#{row[2]!r} of run {row[0]!r}: {error}") from error

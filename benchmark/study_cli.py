@@ -1,7 +1,7 @@
 """The `bench study` command: the protocol-fidelity study (see :mod:`morphbench.study`).
 
-    bench study run [--store PATH] [--protocol LABEL ...] [--reference-designs N]
-                    [--workers N] [--executor process | ray[:ADDRESS]]
+    bench study run [--store PATH] [--protocol LABEL ...] [--task NAME ...]
+                    [--reference-designs N] [--workers N] [--executor process | ray[:ADDRESS]]
     bench study report [--store PATH ...] --out DIR
     bench study sample --out FILE
 
@@ -49,12 +49,18 @@ def _run(args: argparse.Namespace) -> int:
         print(f"bench study run: --reference-designs must be at least 3, got {args.reference_designs}", file=sys.stderr)
         return EXIT_USAGE
     sample = load_sample()
+    tasks = args.task or list(sample)
+    unknown = [task for task in tasks if task not in sample]
+    if unknown:
+        print(f"bench study run: {unknown[0]!r} is not a task of the study; its tasks are {', '.join(sample)}", file=sys.stderr)
+        return EXIT_USAGE
     specs = []
     try:
         for protocol in STUDY_PROTOCOLS:
             if protocol.label not in chosen:
                 continue
-            for task, designs in sample.items():
+            for task in tasks:
+                designs = sample[task]
                 budget = min(len(designs), args.reference_designs) if protocol.reference else len(designs)
                 specs += plan_runs(
                     [SAMPLE_OPTIMIZER], [task], seeds=[0], budget=budget,
@@ -114,6 +120,10 @@ def register_commands(commands: Any) -> None:
     run.add_argument(
         "--protocol", nargs="+", metavar="LABEL",
         help=f"only these of the study's protocols ({', '.join(p.label for p in STUDY_PROTOCOLS)}; default all)",
+    )
+    run.add_argument(
+        "--task", nargs="+", metavar="NAME",
+        help="only these of the study's tasks, scored in this order (default all six, alphabetically)",
     )
     run.add_argument(
         "--reference-designs", type=int, default=REFERENCE_DESIGNS, metavar="N",

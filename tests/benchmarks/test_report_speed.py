@@ -60,11 +60,11 @@ def write_paper_sized_store(path: Path, seed: int = 0) -> int:
         task = spec.tasks[0]
         rows.extend(
             (spec.run_id, task, i, i // GENERATION_SIZE, designs[i], float(fitness[i]), int(valid[i]), 1.0, None,
-             INFO if valid[i] else "{}")
+             INFO if valid[i] else "{}", 0.9)
             for i in range(BUDGET)
         )
     with db:
-        db.executemany("INSERT INTO evaluations VALUES (?, ?, ?, ?, ?, ?, ?, ?, ?, ?)", rows)
+        db.executemany("INSERT INTO evaluations VALUES (?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?)", rows)
         db.execute("UPDATE runs SET status='finished', finished_at=updated_at")
     db.close()
     return len(rows)

@@ -1,4 +1,5 @@
-"""The store's schema 2: upgrades from schema 1, versions with every run, diagnostics, surrogate steps."""
+"""The store's schema: upgrades from schemas 1 and 2, versions with every run, diagnostics,
+surrogate steps, the CPU time of every evaluation."""
 
 from __future__ import annotations
 
@@ -31,6 +32,9 @@ SCHEMA_1_STORE = Path(__file__).parent / "data" / "store-schema-1.sqlite"
 """A store written by morphbench at commit 49c7d87 (schema 1): a finished single-task run with
 three evaluations and an artifact, and an unfinished two-task run with an invalid design."""
 FINISHED_RUN, UNFINISHED_RUN = "3c63b6b6a9af9a08", "53920cc05b0e9d39"
+SCHEMA_2_STORE = Path(__file__).parent / "data" / "store-schema-2.sqlite"
+"""A store written by morphbench at commit 5b44e27 (schema 2): a finished random-search run of six
+evaluations on Match-v0 and a finished GA run of four on Walker-v0 under ``sine``."""
 
 REPORTING_OPTIMIZER = '''
 import numpy as np
@@ -98,6 +102,33 @@ def test_upgrading_keeps_every_record_and_gives_old_runs_version_1(schema_1_stor
         assert store.diagnostics(FINISHED_RUN) == [] and store.surrogate_rollouts(FINISHED_RUN) == []
 
 
+def test_a_schema_2_store_upgrades_keeping_its_records_with_cpu_time_unknown(tmp_path: Path) -> None:
+    path = tmp_path / "two.sqlite"
+    shutil.copy(SCHEMA_2_STORE, path)
+    with pytest.raises(OutdatedStoreError, match=f"schema version 2, this morphbench reads {SCHEMA_VERSION}"):
+        RunStore(path, readonly=True)
+    with sqlite3.connect(path) as db:
+        before = db.execute("SELECT run_id, task, idx, design, fitness, valid, seconds, error, info FROM evaluations ORDER BY run_id, task, idx").fetchall()
+    assert upgrade_store(path) == (2, SCHEMA_VERSION)
+    with RunStore(path, readonly=True) as store:
+        runs = store.runs()
+        assert {r.spec.optimizer: r.status for r in runs} == {"random": "finished", "ga": "finished"}
+        after = [e for r in sorted(runs, key=lambda r: r.run_id) for e in store.evaluations(r.run_id)]
+    assert [(e.run_id, e.task, e.index, e.design, e.fitness, e.valid, e.seconds, e.error) for e in after] == [row[:8] for row in before]
+    assert len(after) == 10 and all(e.cpu_seconds is None for e in after)
+
+
+def test_every_simulated_evaluation_records_its_cpu_time(tmp_path: Path) -> None:
+    store_path = tmp_path / "cpu.sqlite"
+    assert main(["run", "--task", "Walker-v0", "--optimizer", "random", "--budget", "3", "--protocol", "sine",
+                 "--store", str(store_path), "--executor", "inline"]) == 0
+    with RunStore(store_path, readonly=True) as store:
+        records = store.evaluations(store.runs()[0].run_id)
+    assert len(records) == 3
+    for record in records:
+        assert record.cpu_seconds is not None and 0.0 < record.cpu_seconds <= record.seconds + 0.05
+
+
 def test_upgrading_a_current_store_changes_nothing_and_unknown_files_are_refused(tmp_path: Path) -> None:
     RunStore(tmp_path / "new.sqlite").close()
     assert upgrade_store(tmp_path / "new.sqlite") == (SCHEMA_VERSION, SCHEMA_VERSION)
@@ -114,9 +145,9 @@ def test_upgrading_a_current_store_changes_nothing_and_unknown_files_are_refused
 
 def test_bench_store_upgrade_then_bench_run_resumes_the_old_store(schema_1_store: Path, capsys: pytest.CaptureFixture[str]) -> None:
     assert main(["store", "upgrade", str(schema_1_store)]) == 0
-    assert "upgraded from schema version 1 to 2" in capsys.readouterr().out
+    assert f"upgraded from schema version 1 to {SCHEMA_VERSION}" in capsys.readouterr().out
     assert main(["store", "upgrade", str(schema_1_store)]) == 0
-    assert "already at schema version 2" in capsys.readouterr().out
+    assert f"already at schema version {SCHEMA_VERSION}" in capsys.readouterr().out
     assert main(["run", "--task", "Match-v0", "--optimizer", "random", "--budget", "5", "--store", str(schema_1_store), "--executor", "inline"]) == 0
     with RunStore(schema_1_store, readonly=True) as store:
         assert len(store.runs()) == 3

@@ -122,6 +122,20 @@ def test_study_run_refuses_an_unknown_protocol_in_one_line(capsys: pytest.Captur
     assert "unknown protocol 'nope'; the study's protocols are sine, sine-es, ars, ppo, ppo-paper" in capsys.readouterr().err
 
 
+@pytest.mark.slow
+def test_study_run_scores_only_the_tasks_asked_for(tmp_path: Path) -> None:
+    store_path = tmp_path / "s.sqlite"
+    assert main(["study", "run", "--protocol", "sine", "--task", "Catcher-v0", "--store", str(store_path),
+                 "--executor", "inline"]) == 0
+    with RunStore(store_path, readonly=True) as store:
+        assert [run.spec.tasks for run in store.runs()] == [("Catcher-v0",)]
+
+
+def test_study_run_refuses_a_task_outside_the_study_in_one_line(capsys: pytest.CaptureFixture[str], tmp_path: Path) -> None:
+    assert main(["study", "run", "--task", "Match-v0", "--store", str(tmp_path / "s.sqlite")]) == 2
+    assert "'Match-v0' is not a task of the study; its tasks are Carrier-v0" in capsys.readouterr().err
+
+
 def test_write_report_reads_only_study_runs(tmp_path: Path) -> None:
     _study_store(tmp_path / "study.sqlite")
     with RunStore(tmp_path / "study.sqlite") as store:

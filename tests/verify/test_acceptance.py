@@ -80,7 +80,7 @@ def test_records_duplicated_beyond_the_budget_are_named_by_the_rules(store: Path
         store,
         "CREATE TABLE copied AS SELECT * FROM evaluations",
         f"INSERT INTO copied SELECT run_id, task, idx + {BUDGET}, generation, design, fitness, valid, seconds, error, "
-        f"info FROM evaluations WHERE run_id = '{run_id}'",
+        f"info, cpu_seconds FROM evaluations WHERE run_id = '{run_id}'",
         "DROP TABLE evaluations",
         "ALTER TABLE copied RENAME TO evaluations",
     )

@@ -85,7 +85,7 @@ def test_records_duplicated_beyond_the_budget_break_the_rules(match_store: Path,
         match_store,
         "CREATE TABLE copied AS SELECT * FROM evaluations",
         f"INSERT INTO copied SELECT run_id, task, idx + {MATCH_BUDGET}, generation, design, fitness, valid, seconds, "
-        f"error, info FROM evaluations WHERE run_id = '{run_id}'",
+        f"error, info, cpu_seconds FROM evaluations WHERE run_id = '{run_id}'",
         "DROP TABLE evaluations",
         "ALTER TABLE copied RENAME TO evaluations",
     )
