@@ -184,6 +184,19 @@ class Optimizer:
             found[argument.name] = Param(argument.default, f"keyword argument of {cls.__name__}.__init__")
         return found
 
+    @classmethod
+    def check_parameters(cls, params: Mapping[str, Any]) -> None:
+        """Refuse values that are each valid but not together (e.g. a range whose low end is above
+        its high end); the default accepts every combination.
+
+        ``params`` are the resolved parameters (every declared name, defaults filled in). The
+        harness calls this when it plans a run, so a bad combination is refused before anything
+        is recorded; :meth:`__init__` calls it too.
+
+        Raises:
+            ParameterError: naming the parameters and what they must satisfy.
+        """
+
     def __init__(self, space: DesignSpace, tasks: Sequence[str], seed: int, **params: Any) -> None:
         tasks = list(tasks)
         if not tasks:
@@ -198,6 +211,7 @@ class Optimizer:
         self.tasks = tasks
         self.seed = int(seed)
         self.params: dict[str, Any] = resolve_params(self.name or type(self).__name__, self.declared_parameters(), params)
+        self.check_parameters(self.params)
 
     @property
     def task(self) -> str:

@@ -244,6 +244,7 @@ def plan_runs(
             given[BUDGET_PARAMETER] = budget
         try:
             params = resolve_params(optimizer_name, declared, given)
+            optimizer_class.check_parameters(params)
         except ParameterError as error:
             raise PlanError(str(error)) from error
         groups = [task_names] if optimizer_class.multitask else [[name] for name in task_names]

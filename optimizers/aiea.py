@@ -40,7 +40,7 @@ lists every departure from the source, with file and line.
 from __future__ import annotations
 
 import math
-from collections.abc import Sequence
+from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
 from typing import Any, ClassVar
 
@@ -156,12 +156,16 @@ class AIEA(Optimizer):
         "budget": Param(1000, "evaluations per task (set by the harness to the run's budget)", low=2),
     }
 
+    @classmethod
+    def check_parameters(cls, params: Mapping[str, Any]) -> None:
+        """Refuse a noise range whose low end lies above its high end."""
+        if params["fill_low"] > params["fill_high"]:
+            raise ParameterError(
+                f"aiea: parameter 'fill_low' ({params['fill_low']}) must not exceed 'fill_high' ({params['fill_high']})"
+            )
+
     def __init__(self, space: DesignSpace, tasks: Sequence[str], seed: int, **params: Any) -> None:
         super().__init__(space, tasks, seed, **params)
-        if self.params["fill_low"] > self.params["fill_high"]:
-            raise ParameterError(
-                f"aiea: parameter 'fill_low' ({self.params['fill_low']}) must not exceed 'fill_high' ({self.params['fill_high']})"
-            )
         self.rng = np.random.default_rng(self.seed)
         self.evaluated: list[Evaluated] = []
         self.codes: set[str] = set()

@@ -21,7 +21,7 @@ Only the offspring are asked, so a budget of 1000 gives roughly 46 generations a
 
 from __future__ import annotations
 
-from collections.abc import Sequence
+from collections.abc import Mapping, Sequence
 from typing import Any, ClassVar
 
 import numpy as np
@@ -71,13 +71,16 @@ class SpeciatedEvolver(Optimizer):
         "budget": Param(1000, "evaluations per task (the harness sets the run's budget); the last generation is cut to it", low=1),
     }
 
+    @classmethod
+    def check_parameters(cls, params: Mapping[str, Any]) -> None:
+        """Refuse more species than the population has members."""
+        if params["species"] > params["population"]:
+            raise ParameterError(
+                f"se: parameter 'species' ({params['species']}) must not exceed 'population' ({params['population']})"
+            )
+
     def __init__(self, space: DesignSpace, tasks: Sequence[str], seed: int, **params: Any) -> None:
         super().__init__(space, tasks, seed, **params)
-        if self.params["species"] > self.params["population"]:
-            raise ParameterError(
-                f"se: parameter 'species' ({self.params['species']}) must not exceed "
-                f"'population' ({self.params['population']})"
-            )
         self.rng = np.random.default_rng(self.seed)
         self.archive = DesignArchive(space, self.rng)
         self.population: list[Evaluated] = []

@@ -47,10 +47,17 @@ def test_bad_input_gets_a_clear_error_and_exit_code_2(tmp_path: Path) -> None:
         ("--task", "Match-v0", "--optimizer", "ga", "--param", "rate=7"): "parameter 'rate' must be <= 1.0",
         ("--task", "Match-v0", "--optimizer", "ga", "--param", "rate"): "expected key=value",
         ("--task", "Match-v0", "--optimizer", "ga", "--executor", "dask"): "unknown executor 'dask'",
+        ("--task", "Walker-v0", "--optimizer", "aiea", "--param", "fill_low=3", "--param", "fill_high=1"):
+            "aiea: parameter 'fill_low' (3.0) must not exceed 'fill_high' (1.0)",
+        ("--task", "Match-v0", "--optimizer", "se", "--param", "species=30"):
+            "se: parameter 'species' (30) must not exceed 'population' (25)",
     }
     for args, message in cases.items():
         done = bench("run", *args, "--store", str(tmp_path / "s.sqlite"), cwd=tmp_path)
         assert done.returncode == 2 and message in " ".join(done.stderr.split()), (args, done.stderr)
+        if (tmp_path / "s.sqlite").exists():
+            with RunStore(tmp_path / "s.sqlite", readonly=True) as store:
+                assert store.runs() == [], f"{args} was refused before any run was recorded"
     not_a_store = tmp_path / "notes.txt"
     not_a_store.write_text("hello " * 1000)
     done = bench("run", "--task", "Match-v0", "--optimizer", "ga", "--store", str(not_a_store), cwd=tmp_path)
