@@ -18,7 +18,7 @@ One model serves every task of the run (``multitask = True``). Each generation:
    enter the released code's pool: MorphVAE.py, lines 311-346); invalid ones are only
    remembered, never trained on. Then ``m_t`` Adam steps are taken, each on
    ``n_t`` designs per task drawn with replacement from the task's pool with probability
-   ``softmax(tau * fitness)`` and concatenated over tasks (step 3). The model is never
+   ``softmax(tau * score)`` (see "Selection" below) and concatenated over tasks (step 3). The model is never
    re-initialised.
 
 Two registered variants of the one implementation: ``morphvae-h`` (tau 1.5, no rebalancing) and
@@ -36,10 +36,14 @@ Single-task ablation: with one task (``bench run --task Walker-v0 --optimizer mo
 same class trains a model on that task's pool alone (the embedding has one input), which is the
 no-sharing baseline against which the multitask run shows what sharing buys.
 
-Selection is ``softmax(tau x raw fitness)``, exactly the paper's, so its pressure depends on the
-fitness scale: tau 1.5 was chosen for Evolution Gym's rewards (about 0 to 10). For a task of
-another scale, scale ``tau`` inversely (a task on [0, 1] needs about 15): see docs/fidelity.md,
-"Selection pressure and fitness scale".
+Selection: ``softmax(tau x score)`` over a task's pool. The paper's score is the raw fitness
+(``selection = "raw"``, exact on the paper preset), so its pressure depends on the fitness
+scale: tau 1.5 was chosen for Evolution Gym's rewards (about 0 to 10), and on ``sine``'s
+(spread about 0.8, Climber-v0's 0.03) it hardly selects at all. The scale-free rules select
+alike on any scale (docs/fidelity.md, "Selection pressure and fitness scale"): ``rank`` scores
+each design by the normal quantile of its rank in the pool, ``standardised`` by its z-score,
+both scaled to ``selection_spread``, the paper preset's measured fitness spread, so that tau
+selects as strongly as the paper's tau does on the paper's fitness.
 
 Known behaviour: the hidden weights and biases start at N(0, 0.001^2) (the released code's
 ``normal_(0, 0.001)``; reading 0.001 as a variance gives 0.032, settable). So small, they make
@@ -82,6 +86,9 @@ from morphbench.optimizers._morphvae_rebalance import Proposal, propose_populati
 from morphbench.optimizers._morphvae_schedule import (
     batch_size,
     exploration_quota,
+    RAW,
+    REFERENCE_SPREAD,
+    SELECTIONS,
     selection_probabilities,
     updates_per_generation,
 )
@@ -90,6 +97,9 @@ from morphbench.threads import single_threaded_torch
 
 TORCH_SEED_OFFSET = 0x5EED
 """Added to the run seed for the torch generator, so numpy and torch streams differ."""
+DEFAULT_SELECTION = RAW
+"""The default ``selection``: the paper's raw fitness, until the measurement of the scale-free
+rules in docs/fidelity.md ("Selection pressure and fitness scale") is complete."""
 NOVELTY = ("generation", "run")
 """Choices of the ``novelty`` parameter: the released code's (within a generation) first."""
 
@@ -101,7 +111,18 @@ def _parameters(tau: float, rebalance: bool) -> dict[str, Param]:
         "generations": Param(
             0, "T: generations the schedules run over; 0 means ceil(budget / population), 40 in the paper", 0, 100_000
         ),
-        "tau": Param(tau, "selection temperature: p_i = softmax(tau * raw fitness) in a task's pool", 0.0, 1e6),
+        "tau": Param(tau, "selection temperature: p_i = softmax(tau * score) in a task's pool", 0.0, 1e6),
+        "selection": Param(
+            DEFAULT_SELECTION,
+            "the score: raw fitness (the paper's), or scale-free: fitness standardised over the pool, or normal"
+            " scores of its ranks, both scaled to selection_spread",
+            choices=SELECTIONS,
+        ),
+        "selection_spread": Param(
+            REFERENCE_SPREAD,
+            "standard deviation of the scale-free scores: the paper preset's fitness spread, so tau means the paper's",
+            1e-6, 1e6,
+        ),
         "rebalance": Param(rebalance, "use exploration-exploitation rebalancing when proposing designs"),
         "similarity_threshold": Param(
             0.75, "s: a sample is exploration if its fraction of equal cells to every pooled design is below s", 0.0, 1.0
@@ -306,7 +327,9 @@ class MorphVAE(Optimizer):
             sizes[task] = n
             if n == 0:
                 continue
-            probabilities = selection_probabilities(np.asarray(self.records.pool_fitness[task]), p["tau"])
+            probabilities = selection_probabilities(
+                np.asarray(self.records.pool_fitness[task]), p["tau"], p["selection"], p["selection_spread"]
+            )
             self.record({"selection_ess_share": effective_sample_size_share(probabilities), "pool_size": size}, task=task)
             draws.append(offset + self.rng.choice(size, size=(steps, n), replace=True, p=probabilities))
             pools.append(one_hot_designs(self.records.pool_array(task)))

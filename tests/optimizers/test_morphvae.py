@@ -20,11 +20,18 @@ from morphbench.optimizers._morphvae_model import (
     gaussian_kl,
 )
 from morphbench.optimizers._morphvae_rebalance import propose_population
+from morphbench.optimizers._generative_diagnostics import effective_sample_size_share
 from morphbench.optimizers._morphvae_schedule import (
+    RANK,
+    RAW,
+    REFERENCE_SPREAD,
+    SELECTIONS,
+    STANDARDISED,
     batch_size,
     exploration_quota,
     max_similarity,
     selection_probabilities,
+    selection_scores,
     updates_per_generation,
 )
 from morphbench.optimizers.morphvae import MorphVAEB, MorphVAEH
@@ -166,6 +173,56 @@ def test_selection_handles_non_finite_fitness_and_zero_temperature() -> None:
     np.testing.assert_allclose(selection_probabilities(np.array([4.0, -3.0]), 0.0), [0.5, 0.5])
     with pytest.raises(ValueError, match="empty pool"):
         selection_probabilities(np.array([]), 1.0)
+
+
+@pytest.mark.parametrize("selection", [STANDARDISED, RANK])
+def test_scale_free_selection_is_unchanged_by_the_fitness_scale_and_offset(selection: str) -> None:
+    fitness = np.random.default_rng(0).gamma(2.0, 1.0, 40)
+    expected = selection_probabilities(fitness, 1.5, selection)
+    for scale, offset in [(0.01, 0.0), (100.0, -7.0), (0.3, 1e4)]:
+        np.testing.assert_allclose(selection_probabilities(scale * fitness + offset, 1.5, selection), expected, rtol=1e-9)
+    raw_small = selection_probabilities(0.01 * fitness, 1.5, RAW)
+    assert effective_sample_size_share(raw_small) > 0.99, "raw selection on a small scale is uniform"
+    assert effective_sample_size_share(expected) < 0.6
+
+
+def test_on_the_reference_spread_standardised_selection_is_the_papers_selection() -> None:
+    z = np.random.default_rng(1).normal(size=2000)
+    fitness = 4.0 + REFERENCE_SPREAD * (z - z.mean()) / z.std()  # sd exactly the reference spread
+    for tau in (1.5, 0.7):
+        paper = selection_probabilities(fitness, tau, RAW)
+        np.testing.assert_allclose(selection_probabilities(fitness, tau, STANDARDISED), paper, rtol=1e-9)
+    tau = 1.0 / REFERENCE_SPREAD  # ESS share exp(-(tau x sd)^2) = 0.37 on a normal pool
+    rank, paper = selection_probabilities(fitness, tau, RANK), selection_probabilities(fitness, tau, RAW)
+    assert effective_sample_size_share(paper) == pytest.approx(math.exp(-1.0), rel=0.1)
+    assert effective_sample_size_share(rank) == pytest.approx(math.exp(-1.0), rel=0.1)
+
+
+def test_rank_selection_is_blind_to_an_outlier_that_standardised_selection_is_not() -> None:
+    fitness = np.linspace(0.0, 1.0, 30)
+    dropped = fitness.copy()
+    dropped[0] = -600.0  # a Carrier-v0 package that fell off the world
+    rank_before, rank_after = (selection_probabilities(f, 1.5, RANK) for f in (fitness, dropped))
+    np.testing.assert_allclose(rank_after, rank_before, rtol=1e-12)
+    standardised = selection_probabilities(dropped, 1.5, STANDARDISED)
+    assert effective_sample_size_share(standardised[1:] / standardised[1:].sum()) > 0.99
+
+
+@pytest.mark.parametrize("selection", SELECTIONS)
+def test_every_selection_orders_designs_by_fitness_and_handles_ties_and_non_finite_values(selection: str) -> None:
+    fitness = np.array([0.5, 2.0, np.nan, 2.0, -np.inf, 1.0])
+    p = selection_probabilities(fitness, 0.7, selection)
+    assert p.sum() == pytest.approx(1.0) and p[2] == p[4] == 0.0
+    assert p[1] == p[3] > p[5] > p[0] > 0.0
+    np.testing.assert_allclose(selection_probabilities(np.array([3.0, 3.0]), 1.5, selection), [0.5, 0.5])
+    np.testing.assert_allclose(selection_probabilities(np.array([3.0]), 1.5, selection), [1.0])
+
+
+def test_an_unknown_selection_is_refused_by_name() -> None:
+    with pytest.raises(ValueError, match="unknown selection 'softmax'"):
+        selection_scores(np.array([1.0, 2.0]), "softmax")
+    with pytest.raises(ParameterError, match="selection"):
+        MorphVAEH(SPACE, ["A"], 0, selection="softmax")
 
 
 def test_updates_per_generation_rise_from_50_to_250() -> None:
@@ -338,6 +395,20 @@ def test_rebalanced_generations_meet_the_exploration_quota(tmp_path: Path) -> No
             assert counts["exploration"] + counts["random_exploration"] == entry.exploration_quota
             parts = ("exploration", "exploitation", "random_exploration", "fallback", "random_fallback")
             assert sum(counts[k] for k in parts) == 12
+
+
+def test_once_the_model_can_exploit_rebalancing_takes_exploitation_samples_at_the_stated_share(tmp_path: Path) -> None:
+    done = run("morphvae-b", ["Match-v0"], 0, 120, tmp_path / "s.sqlite", population=10, selection=RANK, **FAST_LEARNER)
+    log = done.optimizer.log
+    assert [entry.exploration_quota for entry in log[:12]] == [0, 5, 5, 4, 4, 3, 3, 2, 2, 1, 1, 0]
+    late = [entry for entry in log if entry.generation >= 6]
+    assert late, "the run reached the second half of its schedule"
+    for entry in late:  # model samples fill the exploitation share: no fallback needed
+        counts = entry.proposals["Match-v0"]
+        assert counts["exploitation"] == 10 - entry.exploration_quota
+        assert counts["exploration"] + counts["random_exploration"] == entry.exploration_quota
+        assert counts["fallback"] == counts["random_fallback"] == 0
+    assert sum(entry.proposals["Match-v0"]["exploration"] for entry in late) > 0, "exploration from the model too"
 
 
 def test_one_task_and_any_design_shape_work(tmp_path: Path) -> None:
