@@ -84,13 +84,20 @@ def _label(name: str, params: Any) -> str | None:
     return None if protocol is None else protocol.label
 
 
+def _result_free(name: str) -> frozenset[str]:
+    from morphbench.registry import PROTOCOLS
+
+    return PROTOCOLS.get(name).result_free
+
+
 def _report(args: argparse.Namespace) -> int:
     from morphbench.leaderboard.protocol_fidelity import write_report
     from morphbench.store import StoreError
 
     try:
         written = write_report(
-            args.store, args.out, _label, [p.label for p in STUDY_PROTOCOLS], reference_protocol().label
+            args.store, args.out, _label, [p.label for p in STUDY_PROTOCOLS], reference_protocol().label,
+            _result_free,
         )
     except (StoreError, ValueError) as error:
         print(f"bench study report: {error}", file=sys.stderr)

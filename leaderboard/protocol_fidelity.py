@@ -34,7 +34,7 @@ import importlib.resources
 import json
 import math
 import os
-from collections.abc import Callable, Mapping, Sequence
+from collections.abc import Callable, Collection, Mapping, Sequence
 from dataclasses import asdict, dataclass
 from pathlib import Path
 from typing import Any
@@ -75,6 +75,15 @@ MAX_STUDY_BYTES = 10_000_000
 """Largest study file read; a genuine one has a row per task and protocol."""
 
 Labeller = Callable[[str, Mapping[str, Any]], "str | None"]
+ResultFree = Callable[[str], "Collection[str]"]
+"""Protocol name -> the parameters that never change a fitness (what an evaluation keeps, its time
+limit): the study leaves them out of a row's identity, so its agreement holds for runs that set
+them otherwise. ``bench study`` gives each protocol's ``result_free``."""
+
+
+def _identity_params(params: Mapping[str, Any], result_free: Collection[str]) -> str:
+    """``params`` without the result-free names, as canonical JSON."""
+    return canonical_json({name: value for name, value in params.items() if name not in result_free})
 """Maps a run's (protocol, protocol parameters) to the study's label of it, or ``None`` to skip the run."""
 
 
@@ -84,12 +93,16 @@ class Scores:
 
     Attributes:
         fitness: design digits -> fitness (valid, successful evaluations only).
-        seconds: mean worker seconds per evaluation.
+        seconds: mean worker CPU seconds per evaluation, or mean wall seconds when some
+            evaluation did not record its CPU time (stores of schema 2 and older).
+        cpu_measured: True when ``seconds`` is CPU time.
         env_steps: mean environment steps per evaluation, or ``None`` when not recorded.
         protocol_name: the protocol's registry name, as the runs recorded it.
-        protocol_params: its parameters as canonical JSON, as the runs recorded them.
+        protocol_params: its parameters as canonical JSON, as the runs recorded them, without the
+            result-free ones.
         task_version: the task version the runs recorded.
         sim_version: the simulator version the runs recorded.
+        result_free: the parameters left out of ``protocol_params`` (sorted).
     """
 
     fitness: dict[str, float]
@@ -99,6 +112,8 @@ class Scores:
     protocol_params: str = "{}"
     task_version: str = UNKNOWN_VERSION
     sim_version: str = UNKNOWN_VERSION
+    result_free: tuple[str, ...] = ()
+    cpu_measured: bool = False
 
 
 @dataclass(frozen=True)
@@ -115,12 +130,14 @@ class Agreement:
         top_overlap: share of the reference's top-k among the protocol's top-k (k = min(TOP_K, common)).
         spread_std: standard deviation of the protocol's fitness over its designs.
         spread_range: max minus min of that fitness.
-        seconds: mean CPU seconds per design.
+        seconds: mean CPU seconds per design (wall seconds where ``cpu_measured`` is False).
         env_steps: mean environment steps per design.
         protocol_name: the protocol's registry name (a :class:`ComparisonKey`'s ``protocol``).
-        protocol_params: its parameters as canonical JSON (a key's ``protocol_params``).
+        protocol_params: its parameters as canonical JSON, without the result-free ones.
         task_version: the task version the study's runs recorded.
         sim_version: the simulator version they recorded (a key's ``sim_version``).
+        result_free: parameters a matching key may hold with any value (see :data:`ResultFree`).
+        cpu_measured: True when ``seconds`` is CPU time.
     """
 
     task: str
@@ -142,15 +159,26 @@ class Agreement:
     protocol_params: str = "{}"
     task_version: str = UNKNOWN_VERSION
     sim_version: str = UNKNOWN_VERSION
+    result_free: tuple[str, ...] = ()
+    cpu_measured: bool = False
 
     def matches(self, key: ComparisonKey, task: str, task_version: str) -> bool:
-        """True when this row measured the protocol, parameters and simulator of ``key`` on this task version."""
+        """True when this row measured the protocol, parameters and simulator of ``key`` on this
+        task version (parameters compared without the row's result-free ones)."""
+        try:
+            params = _identity_params(json.loads(key.protocol_params), self.result_free)
+        except (TypeError, ValueError, AttributeError):
+            return False
         return (self.protocol_name, self.protocol_params, self.sim_version, self.task, self.task_version) == (
-            key.protocol, key.protocol_params, key.sim_version, task, task_version)
+            key.protocol, params, key.sim_version, task, task_version)
 
 
-def read_scores(paths: Sequence[str | os.PathLike[str]], label: Labeller) -> dict[tuple[str, str], Scores]:
+def read_scores(
+    paths: Sequence[str | os.PathLike[str]], label: Labeller, result_free: ResultFree | None = None
+) -> dict[tuple[str, str], Scores]:
     """The study's scores in ``paths``, by (task, protocol label).
+
+    ``result_free`` names, per protocol, the parameters left out of the rows' identities.
 
     Raises:
         morphbench.store.StoreError: a file is not a readable run store.
@@ -159,8 +187,10 @@ def read_scores(paths: Sequence[str | os.PathLike[str]], label: Labeller) -> dic
     """
     fitness: dict[tuple[str, str], dict[str, float]] = {}
     seconds: dict[tuple[str, str], list[float]] = {}
+    cpu: dict[tuple[str, str], list[float | None]] = {}
     steps: dict[tuple[str, str], list[float]] = {}
     identities: dict[tuple[str, str], tuple[str, str, str, str]] = {}
+    free: dict[tuple[str, str], tuple[str, ...]] = {}
     for path in paths:
         with RunStore(path, readonly=True) as store:
             for run in store.runs():
@@ -169,8 +199,10 @@ def read_scores(paths: Sequence[str | os.PathLike[str]], label: Labeller) -> dic
                 name = label(run.spec.protocol, run.spec.protocol_params)
                 if name is None:
                     continue
+                ignored = tuple(sorted(result_free(run.spec.protocol))) if result_free is not None else ()
                 for task in run.spec.tasks:
-                    identity = (run.spec.protocol, canonical_json(run.spec.protocol_params),
+                    free[(task, name)] = ignored
+                    identity = (run.spec.protocol, _identity_params(run.spec.protocol_params, ignored),
                                 run.provenance.task_versions.get(task, UNKNOWN_VERSION),
                                 run.provenance.sim_version or UNKNOWN_VERSION)
                     known_identity = identities.setdefault((task, name), identity)
@@ -194,13 +226,15 @@ def read_scores(paths: Sequence[str | os.PathLike[str]], label: Labeller) -> dic
                     if record.design not in known:
                         known[record.design] = record.fitness
                         seconds.setdefault(key, []).append(record.seconds)
+                        cpu.setdefault(key, []).append(record.cpu_seconds)
                         value = record.info.get(ENV_STEPS_KEY)
                         if isinstance(value, int | float) and not isinstance(value, bool):
                             steps.setdefault(key, []).append(float(value))
     return {
         key: Scores(
             fitness=values,
-            seconds=float(np.mean(seconds[key])),
+            seconds=float(np.mean(cpu[key] if None not in cpu[key] else seconds[key])),
+            cpu_measured=None not in cpu[key], result_free=free[key],
             env_steps=float(np.mean(steps[key])) if len(steps.get(key, [])) == len(values) else None,
             protocol_name=identities[key][0], protocol_params=identities[key][1],
             task_version=identities[key][2], sim_version=identities[key][3],
@@ -268,6 +302,7 @@ def agreement(task: str, protocol: str, scores: Scores, reference: Scores | None
         seconds=scores.seconds, env_steps=scores.env_steps,
         protocol_name=scores.protocol_name, protocol_params=scores.protocol_params,
         task_version=scores.task_version, sim_version=scores.sim_version,
+        result_free=scores.result_free, cpu_measured=scores.cpu_measured,
     )
 
 
@@ -307,7 +342,8 @@ def markdown_table(rows: Sequence[Agreement], reference: str) -> str:
             f"| {_with_interval(row.spearman, row.spearman_low, row.spearman_high)} "
             f"| {_with_interval(row.kendall, row.kendall_low, row.kendall_high)} "
             f"| {_number(row.top_overlap)} | {row.spread_std:.3f} | {row.spread_range:.3f} "
-            f"| {row.seconds:.2f} | {'n/a' if row.env_steps is None else f'{row.env_steps:,.0f}'} |"
+            f"| {row.seconds:.2f}{'' if row.cpu_measured else ' (wall)'} "
+            f"| {'n/a' if row.env_steps is None else f'{row.env_steps:,.0f}'} |"
         )
     return "\n".join(lines) + "\n"
 
@@ -449,6 +485,14 @@ def _study_row(item: Any) -> Agreement:
         if isinstance(value, bool) or not isinstance(value, (int, float)) or not math.isfinite(value):
             raise ValueError(f"{name} is not a finite number")
         values[name] = float(value)
+    free = item.get("result_free", [])
+    if not isinstance(free, list) or not all(isinstance(name, str) for name in free):
+        raise TypeError("result_free is not a list of names")
+    values["result_free"] = tuple(sorted(free))
+    cpu_measured = item.get("cpu_measured", False)
+    if not isinstance(cpu_measured, bool):
+        raise TypeError("cpu_measured is not true or false")
+    values["cpu_measured"] = cpu_measured
     return Agreement(**values)
 
 
@@ -471,10 +515,10 @@ def is_close(row: Agreement | None) -> bool:
 
 def write_report(
     paths: Sequence[str | os.PathLike[str]], out: str | os.PathLike[str], label: Labeller,
-    protocols: Sequence[str], reference: str,
+    protocols: Sequence[str], reference: str, result_free: ResultFree | None = None,
 ) -> list[Path]:
     """Write ``protocol-fidelity.md``, ``.json`` and ``.png`` into ``out``; return their paths."""
-    scores = read_scores(paths, label)
+    scores = read_scores(paths, label, result_free)
     rows = study_table(scores, protocols, reference)
     folder = Path(out)
     folder.mkdir(parents=True, exist_ok=True)

@@ -14,6 +14,7 @@ import numpy as np
 
 from morphbench.evaluation import Evaluation
 from morphbench.params import Param, resolve_params
+from morphbench.rollouts import KEEP_ACTIONS
 from morphbench.tasks.spec import EnvTask
 
 Controller = Callable[[np.ndarray, int], np.ndarray]
@@ -41,6 +42,10 @@ class Protocol(ABC):
     name: ClassVar[str] = ""
     description: ClassVar[str] = ""
     parameters: ClassVar[Mapping[str, Param]] = {}
+    result_free: ClassVar[frozenset[str]] = frozenset({TIME_LIMIT_PARAMETER, KEEP_ACTIONS})
+    """Parameters that decide only what an evaluation keeps or how long it may take, never its
+    fitness: runs that differ only in them measure the same thing (the protocol-fidelity study's
+    agreement applies to both)."""
 
     def __init_subclass__(cls, **kwargs: Any) -> None:
         super().__init_subclass__(**kwargs)

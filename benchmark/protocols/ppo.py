@@ -487,6 +487,7 @@ class PPOProtocol(Protocol):
     """PPO controller trained per design (the paper's inner loop); fitness = best deterministic return."""
 
     name: ClassVar[str] = "ppo"
+    result_free: ClassVar[frozenset[str]] = Protocol.result_free | {"keep_policy"}
     description: ClassVar[str] = (
         "PPO controller trained per design (slow); ppo:preset=paper is the paper's evaluation, "
         "the only one comparable with its figures"

@@ -215,6 +215,22 @@ def test_the_study_report_carries_what_the_runs_recorded_so_a_key_finds_its_row(
     assert study.find(replace(key, sim_version="2"), "Walker-v0", "2") is None
 
 
+def test_a_row_holds_for_runs_that_differ_from_the_study_only_in_what_an_evaluation_keeps(tmp_path: Path) -> None:
+    _study_store(tmp_path / "study.sqlite")
+    assert main(["study", "report", "--store", str(tmp_path / "study.sqlite"), "--out", str(tmp_path / "out")]) == 0
+    study = load_study(tmp_path / "out" / "protocol-fidelity.json")
+    [paper] = [row for row in study.rows if row.protocol == "ppo-paper"]
+    assert paper.protocol_params == '{"preset":"paper"}' and "keep_policy" in paper.result_free
+    assert paper.cpu_measured is False, "records without cpu_seconds report wall seconds, marked as such"
+    from morphbench.leaderboard.loading import ComparisonKey
+
+    for kept in (True, False):  # the study ran keep_policy=false; a user's ppo run keeps its policy
+        key = ComparisonKey("ppo", canonical_json({"preset": "paper", "keep_policy": kept, "time_limit": 9.0}), 1000, (5, 5), "1")
+        assert study.find(key, "Walker-v0", "2") is paper
+    other = ComparisonKey("ppo", canonical_json({"preset": "paper", "steps": 1000}), 1000, (5, 5), "1")
+    assert study.find(other, "Walker-v0", "2") is None, "a parameter that changes the fitness still tells runs apart"
+
+
 def test_a_study_whose_runs_of_one_protocol_disagree_on_versions_is_refused_in_one_line(
         tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
     path = tmp_path / "study.sqlite"
