@@ -40,6 +40,7 @@ tasks a method ran.
 
 from __future__ import annotations
 
+import json
 import math
 from collections.abc import Sequence
 from dataclasses import dataclass, field, replace
@@ -71,6 +72,7 @@ from morphbench.leaderboard.loading import (
     parameters_text,
 )
 from morphbench.leaderboard.quality_diversity import Archive, archive_of, pooled_archive
+from morphbench.store import canonical_json
 
 BEST_DESIGNS_SHOWN = 4
 """Distinct best designs kept per method and task for the renders."""
@@ -297,13 +299,20 @@ def rank_methods(values: dict[str, float | None], higher_is_better: bool) -> dic
     return dict(zip(labels, (float(r) for r in ranks)))
 
 
+LABELLED_PARAMETERS = ("selection",)
+"""Parameters named in a method's label whenever its runs record them, even when all its variants
+share the value: they change what the method is. MorphVAE's ``selection`` (the paper's raw-fitness
+softmax, or a scale-free rule: docs/fidelity.md) is one."""
+
+
 def method_labels(methods: Sequence[Method]) -> dict[Method, str]:
     """Table labels: the optimizer name, with what tells its variants apart when it has several.
 
     A variant is told apart by its parameters when those differ, and by how many tasks it
-    shared (``(6 tasks)``, ``(1 task)``) when that differs. Labels are unique even when a
-    (hostile) optimizer name looks like another's derived label: a repeated label gets `` #2``,
-    `` #3``, ... in method order.
+    shared (``(6 tasks)``, ``(1 task)``) when that differs. A parameter of
+    :data:`LABELLED_PARAMETERS` is always named (``morphvae-h (selection rank)``). Labels are
+    unique even when a (hostile) optimizer name looks like another's derived label: a repeated
+    label gets `` #2``, `` #3``, ... in method order.
     """
     variants: dict[str, list[Method]] = {}
     for method in dict.fromkeys(methods):
@@ -315,6 +324,10 @@ def method_labels(methods: Sequence[Method]) -> dict[Method, str]:
         label = method.optimizer
         if len({m.params for m in siblings}) > 1:
             label += f" ({parameters_text(method.params) or 'defaults'})"
+        else:
+            named = _labelled_parameters(method.params)
+            if named:
+                label += f" ({named})"
         if len({m.shared_tasks for m in siblings}) > 1:
             count = len(method.shared_tasks) or 1
             label += f" ({count} task{'s' if count > 1 else ''})"
@@ -325,6 +338,17 @@ def method_labels(methods: Sequence[Method]) -> dict[Method, str]:
         taken.add(unique)
         labels[method] = unique
     return labels
+
+
+def _labelled_parameters(params: str) -> str:
+    """The :data:`LABELLED_PARAMETERS` that ``params`` (canonical JSON) records, as caption text."""
+    try:
+        recorded = json.loads(params)
+    except ValueError:
+        return ""
+    if not isinstance(recorded, dict):
+        return ""
+    return parameters_text(canonical_json({name: recorded[name] for name in LABELLED_PARAMETERS if name in recorded}))
 
 
 def check_metric_options(fractions: Sequence[float], top_percents: Sequence[float],

@@ -211,3 +211,13 @@ def test_top_percent_keeps_at_least_the_share_and_only_ties_beyond(values, perce
     assert kept.sum() >= share
     assert fitness[kept].min() >= fitness[~kept].max(initial=-np.inf)
     assert (fitness[kept] > fitness[kept].min()).sum() < share
+
+
+def test_a_methods_selection_rule_is_named_in_its_label_even_without_sibling_variants():
+    from morphbench.leaderboard.loading import Method
+    from morphbench.leaderboard.metrics import method_labels
+
+    alone = [Method("morphvae-h", '{"selection":"rank","tau":1.5}'), Method("ga", '{"rate":0.1}')]
+    assert list(method_labels(alone).values()) == ["morphvae-h (selection rank)", "ga"]
+    both = [Method("morphvae-h", '{"selection":"rank","tau":1.5}'), Method("morphvae-h", '{"selection":"raw","tau":1.5}')]
+    assert list(method_labels(both).values()) == ["morphvae-h (selection rank, tau 1.5)", "morphvae-h (selection raw, tau 1.5)"]
