@@ -30,7 +30,7 @@ from rich.console import Console
 from rich.table import Table
 
 from morphbench import __version__
-from morphbench.design import DEFAULT_SHAPE
+from morphbench.core import DEFAULT_SHAPE, parse_shape
 from morphbench.executors import WORKER_MEMORY_BYTES, ExecutorError, make_executor, worker_limit
 from morphbench.leaderboard.cli import register_commands as register_report_commands
 from morphbench.store_cli import register_commands as register_store_commands
@@ -38,7 +38,7 @@ from morphbench.study_cli import register_commands as register_study_commands
 from morphbench.tasks.cli import register_commands as register_show_command
 from morphbench.verify import register_command as register_verify_command
 from morphbench.harness import DEFAULT_PROTOCOL, STALL_LIMIT, PlanError, execute, plan_runs
-from morphbench.params import ParameterError, parse_assignments
+from morphbench.params import ParameterError, parse_assignments, parse_spec
 from morphbench.registry import REGISTRIES
 from morphbench.store import RunStore, StoreError
 
@@ -48,21 +48,12 @@ LOG_WIDTH = 10_000
 """Line width of output that is not a terminal (logs, CI): wide enough that nothing is cut."""
 
 
-def parse_protocol(text: str) -> tuple[str, dict[str, Any]]:
-    """Split ``NAME[:key=value,...]`` into the name and its parsed parameters."""
-    name, _, rest = text.partition(":")
-    if not name:
-        raise ParameterError(f"--protocol {text!r}: missing the protocol name")
-    pairs = [pair for pair in rest.split(",") if pair.strip()] if rest else []
-    return name, parse_assignments(pairs, f"--protocol {name}")
-
-
-def parse_shape(text: str) -> tuple[int, int]:
-    """``5x5`` to ``(5, 5)``; the size limit is checked when the runs are planned."""
-    rows, sep, cols = text.lower().partition("x")
-    if not sep or not rows.isdigit() or not cols.isdigit() or int(rows) < 1 or int(cols) < 1:
-        raise argparse.ArgumentTypeError(f"design shape must look like 5x5, got {text!r}")
-    return int(rows), int(cols)
+def shape_argument(text: str) -> tuple[int, int]:
+    """``--shape``'s type: :func:`morphbench.core.parse_shape`; the size limit is checked when the runs are planned."""
+    try:
+        return parse_shape(text)
+    except ValueError as error:
+        raise argparse.ArgumentTypeError(str(error)) from None
 
 
 def _at_least_one(flag: str) -> Any:
@@ -162,7 +153,7 @@ def _list(args: argparse.Namespace) -> int:
 def _run(args: argparse.Namespace) -> int:
     console = _console(stderr=True)
     try:
-        protocol, protocol_params = parse_protocol(args.protocol)
+        protocol, protocol_params = parse_spec(args.protocol)
         optimizer_params = parse_assignments(args.param, "--param")
         specs = plan_runs(
             optimizers=args.optimizer, tasks=args.task, seeds=args.seed, budget=args.budget,
@@ -265,7 +256,7 @@ def build_parser() -> argparse.ArgumentParser:
     )
     run.add_argument("--executor", default="process", metavar="process|inline|ray[:ADDRESS]")
     run.add_argument("--store", type=Path, default=DEFAULT_STORE, metavar="PATH", help=f"run store (default {DEFAULT_STORE})")
-    run.add_argument("--shape", type=parse_shape, default=DEFAULT_SHAPE, metavar="ROWSxCOLS", help="design shape (default 5x5)")
+    run.add_argument("--shape", type=shape_argument, default=DEFAULT_SHAPE, metavar="ROWSxCOLS", help="design shape (default 5x5)")
     run.add_argument(
         "--stall-limit", type=_at_least_one("--stall-limit"), default=STALL_LIMIT, metavar="N",
         help=f"stop a run after N generations without a new design (default {STALL_LIMIT})",

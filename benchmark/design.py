@@ -16,25 +16,30 @@ from collections.abc import Container, Sequence
 import numpy as np
 from scipy import ndimage
 
-EMPTY, RIGID, SOFT, H_ACT, V_ACT = 0, 1, 2, 3, 4
-MATERIALS: tuple[int, ...] = (EMPTY, RIGID, SOFT, H_ACT, V_ACT)
-MATERIAL_NAMES: dict[int, str] = {
-    EMPTY: "empty",
-    RIGID: "rigid",
-    SOFT: "soft",
-    H_ACT: "horizontal actuator",
-    V_ACT: "vertical actuator",
-}
-ACTUATORS: tuple[int, ...] = (H_ACT, V_ACT)
+from morphbench.core import (  # the materials and the shape limits are declared in morphbench.core
+    ACTUATORS,
+    DEFAULT_SHAPE,
+    EMPTY,
+    H_ACT,
+    MATERIAL_NAMES,
+    MATERIALS,
+    MAX_SHAPE,
+    RIGID,
+    SOFT,
+    V_ACT,
+    shape_problem,
+)
+
+__all__ = [
+    "ACTUATORS", "DEFAULT_SHAPE", "DESIGN_DTYPE", "EMPTY", "H_ACT", "MATERIALS", "MATERIAL_NAMES", "MAX_SHAPE",
+    "MUTATION_TRIES", "RIGID", "SAMPLE_WEIGHTS", "SOFT", "V_ACT", "DesignSpace", "InvalidDesignError",
+    "InvalidShapeError", "actuator_count", "shape_problem", "valid_mask",
+]
+
 SAMPLE_WEIGHTS: tuple[float, ...] = (0.6, 0.2, 0.2, 0.2, 0.2)
 """Evolution Gym's per-cell weights for ids 0..4 in random sampling and mutation."""
 
 DESIGN_DTYPE = np.int64
-DEFAULT_SHAPE: tuple[int, int] = (5, 5)
-MAX_SHAPE: tuple[int, int] = (10, 10)
-"""The largest design shape, per side. Sampling draws cells independently and keeps valid
-designs; at 10 x 10 about 1 draw in 200 is valid (5 x 5: 1 in 7), beyond it the share halves
-with every row or column added, so larger spaces cannot be sampled in reasonable time."""
 MUTATION_TRIES = 50
 """Evolution Gym retries a mutation up to this many times until the child is valid and new."""
 
@@ -48,16 +53,6 @@ class InvalidDesignError(ValueError):
 
 class InvalidShapeError(InvalidDesignError):
     """Raised for a design shape outside ``1 x 1 .. MAX_SHAPE``; the message names the limit."""
-
-
-def shape_problem(shape: Sequence[int]) -> str | None:
-    """Why ``shape`` is not a design shape (two sizes from 1 up to :data:`MAX_SHAPE`), or ``None``."""
-    if len(shape) != 2 or min(shape) < 1:
-        return f"design shape must be two positive integers, got {tuple(shape)}"
-    if shape[0] > MAX_SHAPE[0] or shape[1] > MAX_SHAPE[1]:
-        return (f"design shape {shape[0]}x{shape[1]} is larger than the largest, {MAX_SHAPE[0]}x{MAX_SHAPE[1]} "
-                "(random valid designs of larger shapes are too rare to sample)")
-    return None
 
 
 class DesignSpace:

@@ -110,6 +110,19 @@ def parse_assignments(pairs: list[str], what: str) -> dict[str, Any]:
     return parsed
 
 
+def parse_spec(text: str, flag: str = "--protocol") -> tuple[str, dict[str, Any]]:
+    """Split ``NAME[:key=value,...]`` (e.g. ``ppo:steps=4096,lr=0.001``) into the name and its parsed parameters.
+
+    Raises:
+        ParameterError: no name before the colon, or a pair that is not ``key=value``; the
+            message starts with ``flag``.
+    """
+    name, _, rest = text.strip().partition(":")
+    if not name:
+        raise ParameterError(f"{flag} {text!r}: missing the name before the parameters (NAME[:key=value,...])")
+    return name, parse_assignments([pair for pair in rest.split(",") if pair.strip()], f"{flag} {name}")
+
+
 def describe_params(declared: Mapping[str, Param]) -> list[tuple[str, str, str]]:
     """(name, default, doc) rows for documentation and ``bench list``."""
     return [(name, repr(param.default), param.doc) for name, param in declared.items()]

@@ -19,9 +19,9 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from morphbench.core import Controller
 from morphbench.design import DesignSpace
 from morphbench.evaluation import Evaluation, evaluation_seed
-from morphbench.protocols.base import Controller
 from morphbench.registry import PROTOCOLS
 from morphbench.store import EvaluationRecord, RunRecord, RunStore
 from morphbench.tasks.spec import DirectTask, TaskSpec

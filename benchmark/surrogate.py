@@ -18,9 +18,10 @@ from typing import Any
 import numpy as np
 
 from morphbench.api import Optimizer
+from morphbench.core import run_episode
 from morphbench.design import DesignSpace, actuator_count
 from morphbench.evaluation import evaluation_seed
-from morphbench.protocols._rollout import OpenLoopActions, run_episode
+from morphbench.protocols._rollout import OpenLoopActions
 from morphbench.rollouts import Rollout, RolloutService
 from morphbench.tasks.spec import EnvTask, TaskSpec
 

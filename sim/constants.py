@@ -11,7 +11,7 @@ from __future__ import annotations
 
 import math
 
-from morphbench.design import H_ACT, RIGID, SOFT, V_ACT
+from morphbench.core import ACTION_HIGH, ACTION_LOW, H_ACT, RIGID, SOFT, V_ACT
 
 SIM_VERSION = "1"
 """The version of the simulator's numerics, recorded with every run: bumped by any change that
@@ -77,8 +77,9 @@ RIGID_LIMITS = (0.97, 1.03)
 """Limits of the edges and diagonals of a rigid voxel (Evolution Gym's rigid edge projection;
 the diagonals are limited too so a rigid voxel cannot shear)."""
 
-ACTION_RANGE = (0.6, 1.6)
-"""Commands are clipped to this range: target edge length as a fraction of rest length."""
+ACTION_RANGE = (ACTION_LOW, ACTION_HIGH)
+"""Commands are clipped to this range: target edge length as a fraction of rest length (the
+action bounds every layer shares, :data:`morphbench.core.ACTION_LOW` and ``ACTION_HIGH``)."""
 
 LIMIT_CORRECTION = 0.5
 """Fraction of a length-limit violation the solver removes per substep (Chipmunk error bias)."""

@@ -15,7 +15,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from morphbench.design import EMPTY, H_ACT, RIGID, V_ACT
+from morphbench.core import EMPTY, H_ACT, RIGID, V_ACT
 
 from morphbench.sim.constants import (
     DIAGONAL_LIMITS,

@@ -14,7 +14,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from morphbench.design import ACTUATORS, EMPTY, MATERIALS, RIGID, SOFT
+from morphbench.core import ACTUATORS, EMPTY, MATERIALS, RIGID, SOFT
 from scipy import ndimage
 
 _FOUR_CONNECTED = ndimage.generate_binary_structure(2, 1)

@@ -47,6 +47,7 @@ import gymnasium
 import numpy as np
 from gymnasium import spaces
 
+from morphbench.core import ACTION_HIGH, ACTION_LOW
 from morphbench.design import DesignSpace, InvalidDesignError
 from morphbench.sim import CONTROL_DT, Simulation
 from morphbench.tasks.observations import Component, ObservationAssembler
@@ -54,10 +55,6 @@ from morphbench.tasks.render import CELL_PIXELS, Renderer
 from morphbench.tasks.worlds import ROBOT, WorldSpec, load_world, read_world
 from morphbench.tasks.spec import DEFAULT_TASK_VERSION
 
-ACTION_LOW = 0.6
-"""Smallest actuator command: target edge length as a fraction of rest length."""
-ACTION_HIGH = 1.6
-"""Largest actuator command."""
 BUILTIN_TASK_VERSION = "2"
 """Version of the six built-in tasks. Version 2 follows Evolution Gym where version 1 departed
 (docs/fidelity.md, "Tasks"): no fall-off termination (every task), Pusher's horizontal distance,

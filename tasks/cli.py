@@ -28,12 +28,12 @@ from __future__ import annotations
 import argparse
 import math
 import sys
-from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 
+from morphbench.core import Controller, Episode, parse_shape, run_episode
 from morphbench.design import DesignSpace, InvalidDesignError
 from morphbench.tasks.render import CELL_PIXELS, GIF_FRAME_MS, save_gif, save_png
 
@@ -79,66 +79,61 @@ def parse_design(digits: str, shape: str | None) -> np.ndarray:
             raise InvalidDesignError(f"design has {len(digits)} digits, not a square number: give --shape ROWSxCOLS")
         dims = (side, side)
     else:
-        rows, sep, cols = shape.lower().partition("x")
-        if not sep or not rows.isdigit() or not cols.isdigit():
-            raise InvalidDesignError(f"--shape must look like 5x5, got {shape!r}")
-        dims = (int(rows), int(cols))
+        try:
+            dims = parse_shape(shape)
+        except ValueError as error:
+            raise InvalidDesignError(f"--shape: {error}") from None
     return DesignSpace(dims).decode(digits)
 
 
 def _controller(task: Any, design: np.ndarray, protocol_text: str, seed: int) -> tuple[Any, int]:
     """The protocol's controller for ``design`` and the reset seed to replay it from."""
-    from morphbench.params import parse_assignments
+    from morphbench.params import parse_spec
     from morphbench.registry import PROTOCOLS
 
-    name, _, rest = protocol_text.partition(":")
-    params = parse_assignments([pair for pair in rest.split(",") if pair.strip()], f"--protocol {name}")
+    name, params = parse_spec(protocol_text)
     protocol = PROTOCOLS.get(name)(**params)
     evaluation = protocol.evaluate(task, design, seed)
     return protocol.controller(design, evaluation), int(evaluation.info.get("reset_seed", seed))
 
 
-@dataclass
-class Episode:
-    """What :func:`play` saw: the return, the steps taken and how the episode ended."""
-
-    episode_return: float
-    steps: int
-    ending: str
+def ending(episode: Episode) -> str:
+    """How ``episode`` ended: ``unstable``, ``terminated``, ``truncated`` or ``stopped`` (by its step limit)."""
+    if episode.unstable:
+        return "unstable"
+    return "terminated" if episode.terminated else "truncated" if episode.truncated else "stopped"
 
 
 def play(
-    task: Any, design: np.ndarray, controller: Any, reset_seed: int, length: int, args: argparse.Namespace, shown: int
+    task: Any, design: np.ndarray, controller: Controller | None, reset_seed: int, length: int, args: argparse.Namespace,
+    shown: int,
 ) -> Episode:
     """Play ``length`` steps (or to the episode's end) from ``reset(seed=reset_seed)``.
 
     Writes ``args.png`` (the frame after ``shown`` steps, or the last one if the episode ends
-    earlier) or ``args.gif`` (the first ``shown`` steps). The loop adds rewards as the
-    protocols' episodes do, so a recorded controller earns its recorded return.
+    earlier) or ``args.gif`` (the first ``shown`` steps). The episode is
+    :func:`morphbench.core.run_episode`'s, the protocols' own loop, so a recorded controller
+    earns its recorded return.
     """
     env = task.make_env(design, render_mode="rgb_array" if (args.png or args.gif) else None, cell_pixels=args.cell_pixels)
+    frames: list[np.ndarray] = []
+    pictures: list[np.ndarray] = []
+
+    def watch(taken: int) -> None:
+        if args.gif and taken <= shown and taken % GIF_STRIDE == 0:
+            frames.append(env.render())
+        if args.png and taken == shown:
+            pictures.append(env.render())
+
     try:
-        observation, _ = env.reset(seed=reset_seed)
-        frames = [env.render()] if args.gif else []
-        picture = env.render() if args.png and shown == 0 else None
-        total, taken, info = 0.0, 0, {}
-        terminated = truncated = False
-        while taken < length and not (terminated or truncated):
-            observation, reward, terminated, truncated, info = env.step(controller(observation, taken))
-            total += float(reward)
-            taken += 1
-            if args.gif and taken <= shown and taken % GIF_STRIDE == 0:
-                frames.append(env.render())
-            if args.png and taken == shown:
-                picture = env.render()
+        episode = run_episode(env, controller, reset_seed, length, watch=watch)
         if args.png:
-            save_png(picture if picture is not None else env.render(), args.png)
+            save_png(pictures[0] if pictures else env.render(), args.png)
         if args.gif:
             save_gif(frames, args.gif)
     finally:
         env.close()
-    ending = "unstable" if info.get("unstable") else "terminated" if terminated else "truncated" if truncated else "stopped"
-    return Episode(total, taken, ending)
+    return episode
 
 
 def _written(args: argparse.Namespace) -> str:
@@ -199,7 +194,7 @@ def _show_design(args: argparse.Namespace) -> int:
         print(f"bench show: {error}", file=sys.stderr)
         return EXIT_USAGE
     episode = play(task, design, controller, reset_seed, steps, args, steps)
-    print(f"{task.name} design {args.design}: return {episode.episode_return:.4f} over {episode.steps} steps ({episode.ending}){_written(args)}")
+    print(f"{task.name} design {args.design}: return {episode.episode_return:.4f} over {episode.length} steps ({ending(episode)}){_written(args)}")
     return EXIT_OK
 
 
@@ -242,7 +237,7 @@ def _show_record(args: argparse.Namespace) -> int:
     episode = play(task, recorded.design, replay.controller, replay.reset_seed, task.max_episode_steps, args, shown)
     print(
         f"{head}, replayed {episode.episode_return!r} ({_agreement(record.fitness, episode.episode_return)}) "
-        f"over {episode.steps} steps ({episode.ending}); controller from {replay.source}{_written(args)}"
+        f"over {episode.length} steps ({ending(episode)}); controller from {replay.source}{_written(args)}"
     )
     return EXIT_OK
 

@@ -18,8 +18,6 @@ tests/tasks/test_examples.py check the claims.
 from __future__ import annotations
 
 import json
-import math
-from collections.abc import Callable
 from dataclasses import dataclass
 from functools import lru_cache
 from pathlib import Path
@@ -27,50 +25,25 @@ from pathlib import Path
 import gymnasium
 import numpy as np
 
+from morphbench.core import ACTION_CENTRE, ACTION_HALF_RANGE, Controller, SineGait, run_episode
 from morphbench.design import actuator_count
-from morphbench.tasks.base import ACTION_HIGH, ACTION_LOW
 from morphbench.tasks.robot_tasks import ROBOT_TASKS
 
-GAIT_CENTRE = 0.5 * (ACTION_LOW + ACTION_HIGH)
-"""Default mean command of a gait (1.1): the middle of the action range."""
-GAIT_AMPLITUDE = 0.5 * (ACTION_HIGH - ACTION_LOW)
-"""Default amplitude of a gait (0.5): the whole action range."""
+PeriodicGait = SineGait
+"""The examples' gait: :class:`morphbench.core.SineGait` (under the name it had here before)."""
+GAIT_CENTRE, GAIT_AMPLITUDE = ACTION_CENTRE, ACTION_HALF_RANGE
+"""A gait's default centre (1.1) and amplitude (0.5): :data:`morphbench.core.ACTION_CENTRE`
+and :data:`~morphbench.core.ACTION_HALF_RANGE`, for an entry of the data file without them."""
 STANDING_ACTION = 1.0
 """The command of "standing still": every actuator at its rest length."""
 
 EXAMPLES_FILE = Path(__file__).with_name("examples.json")
 """The examples' data file (package data)."""
 
-Controller = Callable[[np.ndarray, int], np.ndarray]
-"""A controller maps (observation, control step counted from 0) to the action array."""
-
-
-@dataclass(frozen=True)
-class PeriodicGait:
-    """An open-loop controller: ``action_i(t) = clip(centre + amplitude sin(2 pi t / period + phase_i))``.
-
-    An amplitude above 0.5 saturates at the ends of the action range (a squarer wave).
-
-    Attributes:
-        period: period in control steps.
-        phases: one phase per actuator (radians), actuators row-major top-down.
-        centre: centre of the sine (the mean command while the wave does not saturate).
-        amplitude: amplitude of the command (well above 0.5 it gives a nearly square wave).
-    """
-
-    period: float
-    phases: tuple[float, ...]
-    centre: float = GAIT_CENTRE
-    amplitude: float = GAIT_AMPLITUDE
-
-    def action(self, step: int) -> np.ndarray:
-        """The commands at control step ``step``, ``(n_actuators,)`` float32 in [0.6, 1.6]."""
-        angle = 2.0 * math.pi * step / self.period + np.asarray(self.phases)
-        return np.clip(self.centre + self.amplitude * np.sin(angle), ACTION_LOW, ACTION_HIGH).astype(np.float32)
-
-    def __call__(self, observation: np.ndarray, step: int) -> np.ndarray:
-        """Controller interface (observation, step) -> action; the observation is not used."""
-        return self.action(step)
+__all__ = [
+    "EXAMPLES_FILE", "GAIT_AMPLITUDE", "GAIT_CENTRE", "STANDING_ACTION", "Controller", "Example", "Outcome",
+    "PeriodicGait", "load_examples", "play", "standing_still",
+]
 
 
 @dataclass(frozen=True)
@@ -87,7 +60,7 @@ class Example:
 
     task: str
     design: np.ndarray
-    gait: PeriodicGait
+    gait: SineGait
     claim: str
     min_return: float
 
@@ -119,11 +92,11 @@ def load_examples(path: Path = EXAMPLES_FILE) -> dict[str, Example]:
     data = json.loads(Path(path).read_text())
     examples = {}
     for entry in data:
-        gait = PeriodicGait(
+        gait = SineGait(
             period=float(entry["period"]),
-            phases=tuple(float(p) for p in entry["phases"]),
-            centre=float(entry.get("centre", GAIT_CENTRE)),
             amplitude=float(entry.get("amplitude", GAIT_AMPLITUDE)),
+            centre=float(entry.get("centre", GAIT_CENTRE)),
+            phases=tuple(float(p) for p in entry["phases"]),
         )
         design = np.array(entry["design"], dtype=np.int64)
         examples[entry["task"]] = Example(entry["task"], design, gait, entry["claim"], float(entry["min_return"]))
@@ -139,22 +112,16 @@ def play(example: Example, controller: Controller | None = None, seed: int = 0, 
     controller = controller or example.gait
     own = env is None
     env = ROBOT_TASKS[example.task].make_env(example.design) if env is None else env
-    observation, _ = env.reset(seed=seed)
-    total, steps, info = 0.0, 0, {}
-    terminated = truncated = False
-    while not (terminated or truncated):
-        observation, reward, terminated, truncated, info = env.step(controller(observation, steps))
-        total += float(reward)
-        steps += 1
+    episode = run_episode(env, controller, seed)
     sim = env.unwrapped.sim
     package = tuple(sim.com("package").tolist()) if "package" in sim.body_names else None
     if own:
         env.close()
     return Outcome(
-        episode_return=total,
-        length=steps,
-        goal_reached=bool(info.get("goal_reached", False)),
-        unstable=bool(info.get("unstable", False)),
+        episode_return=episode.episode_return,
+        length=episode.length,
+        goal_reached=bool(episode.info.get("goal_reached", False)),
+        unstable=episode.unstable,
         robot_com=tuple(sim.com("robot").tolist()),
         package_com=package,
     )

@@ -14,7 +14,7 @@ from pathlib import Path
 import numpy as np
 from PIL import Image, ImageDraw
 
-from morphbench.design import H_ACT, RIGID, SOFT, V_ACT
+from morphbench.core import H_ACT, RIGID, SOFT, V_ACT
 from morphbench.sim import VOXEL, Simulation
 from morphbench.tasks.worlds import Camera
 

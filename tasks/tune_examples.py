@@ -4,7 +4,7 @@
         [--seed 0] [--step S] [--perturbed K]
 
 For each task, every hand-made design of :data:`CANDIDATE_DESIGNS` gets a periodic gait
-(period, centre, amplitude, one phase per actuator; :class:`~morphbench.tasks.examples.PeriodicGait`)
+(period, centre, amplitude, one phase per actuator; :class:`~morphbench.core.SineGait`)
 tuned by CMA-ES (population :data:`POPULATION`, seeded, so a run is reproducible) to maximise
 the mean episode return over :data:`TUNING_SEEDS` (plus :data:`ARRIVAL_WEIGHT` per step left
 when the goal is reached early); the best (design, gait) is written with what it achieved.
@@ -36,8 +36,8 @@ import cma
 import gymnasium
 import numpy as np
 
-from morphbench.design import ACTUATORS
-from morphbench.tasks.examples import EXAMPLES_FILE, Example, PeriodicGait, load_examples, play, standing_still
+from morphbench.core import ACTUATORS, SineGait
+from morphbench.tasks.examples import EXAMPLES_FILE, Example, load_examples, play, standing_still
 from morphbench.tasks.robot_tasks import ROBOT_TASKS
 
 SLAB = [[0, 0, 0, 0, 0], [0, 0, 0, 0, 0], [0, 0, 0, 0, 0], [3, 3, 3, 3, 3], [3, 3, 3, 3, 3]]
@@ -92,8 +92,8 @@ MARGIN = 0.8
 for floating-point differences between machines)."""
 
 
-def _gait(x: np.ndarray) -> PeriodicGait:
-    return PeriodicGait(
+def _gait(x: np.ndarray) -> SineGait:
+    return SineGait(
         period=float(np.clip(10.0 * x[0], 3.0, 60.0)),
         centre=float(np.clip(x[1], *CENTRE_BOUNDS)),
         amplitude=float(np.clip(x[2], 0.0, AMPLITUDE_MAX)),
@@ -101,7 +101,7 @@ def _gait(x: np.ndarray) -> PeriodicGait:
     )
 
 
-def _score(example: Example, gait: PeriodicGait, seeds: Sequence[int], env: gymnasium.Env) -> float:
+def _score(example: Example, gait: SineGait, seeds: Sequence[int], env: gymnasium.Env) -> float:
     """The tuning score of ``gait``: the mean over ``seeds`` of the episode return plus
     :data:`ARRIVAL_WEIGHT` x the control steps left when the episode ends at the goal."""
     limit = env.unwrapped.max_episode_steps
@@ -113,7 +113,7 @@ def _score(example: Example, gait: PeriodicGait, seeds: Sequence[int], env: gymn
 
 
 def _robust_score(
-    example: Example, gait: PeriodicGait, seeds: Sequence[int], env: gymnasium.Env, copies: int, rng: np.random.Generator
+    example: Example, gait: SineGait, seeds: Sequence[int], env: gymnasium.Env, copies: int, rng: np.random.Generator
 ) -> float:
     """Mean minus standard deviation of :func:`_score` over ``gait`` and ``copies - 1`` copies of
     it with every phase moved by up to :data:`PHASE_NOISE` (``copies`` 1: plain :func:`_score`)."""
@@ -130,10 +130,10 @@ def tune(
     design: np.ndarray,
     generations: int,
     seed: int = 0,
-    start: PeriodicGait | None = None,
+    start: SineGait | None = None,
     step: float | None = None,
     copies: int = 1,
-) -> tuple[PeriodicGait, float]:
+) -> tuple[SineGait, float]:
     """The best gait CMA-ES finds for ``design`` on ``task`` and its tuning score.
 
     Without ``start`` the search starts from a travelling wave with step size
@@ -154,10 +154,10 @@ def tune(
     example = Example(task, design, _gait(x0), "", 0.0)
     env = ROBOT_TASKS[task].make_env(design)
 
-    def score_of(gait: PeriodicGait, generation: int) -> float:
+    def score_of(gait: SineGait, generation: int) -> float:
         return _robust_score(example, gait, seeds, env, copies, np.random.default_rng([seed, generation]))
 
-    best: tuple[float, PeriodicGait] = (-math.inf, _gait(x0))
+    best: tuple[float, SineGait] = (-math.inf, _gait(x0))
     if start is not None:
         best = (score_of(start, generations), start)
     for generation in range(generations):

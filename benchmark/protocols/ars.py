@@ -51,11 +51,12 @@ import math
 from typing import Any, ClassVar
 
 import numpy as np
+
+from morphbench.core import ACTION_CENTRE, ACTION_HALF_RANGE, ACTION_HIGH, ACTION_LOW, Controller, Episode, run_episode
 from morphbench.evaluation import Evaluation
 from morphbench.params import Param, ParameterError
-from morphbench.protocols._gait import ACTION_CENTRE, ACTION_HALF_RANGE, ACTION_HIGH, ACTION_LOW, travelling_wave_phases
-from morphbench.protocols._rollout import Episode, run_episode
-from morphbench.protocols.base import Controller, Protocol
+from morphbench.protocols._gait import travelling_wave_phases
+from morphbench.protocols.base import Protocol
 from morphbench.protocols.sine import DEFAULT_PERIOD, DEFAULT_WAVELENGTH
 from morphbench.tasks.spec import EnvTask
 

@@ -7,17 +7,16 @@ A protocol's result must depend only on (task, design, evaluation seed, paramete
 from __future__ import annotations
 
 from abc import ABC, abstractmethod
-from collections.abc import Callable, Mapping
+from collections.abc import Mapping
 from typing import Any, ClassVar
 
 import numpy as np
 
+from morphbench.core import Controller
 from morphbench.evaluation import Evaluation
 from morphbench.params import Param, resolve_params
 from morphbench.tasks.spec import EnvTask
 
-Controller = Callable[[np.ndarray, int], np.ndarray]
-"""A controller maps (observation, control step counted from 0) to the action array."""
 TIME_LIMIT_PARAMETER = "time_limit"
 TIME_LIMIT_BASE_S = 60.0
 TIME_LIMIT_PER_STEP_S = 0.005

@@ -16,11 +16,11 @@ from typing import ClassVar
 
 import numpy as np
 
+from morphbench.core import ACTION_CENTRE, ACTION_HALF_RANGE, Controller, SineGait, run_episode
 from morphbench.evaluation import ENV_STEPS_KEY, Evaluation
 from morphbench.params import Param
-from morphbench.protocols._gait import ACTION_CENTRE, ACTION_HALF_RANGE, SineGait, travelling_wave_phases
-from morphbench.protocols._rollout import run_episode
-from morphbench.protocols.base import Controller, Protocol
+from morphbench.protocols._gait import travelling_wave_phases
+from morphbench.protocols.base import Protocol
 from morphbench.rollouts import ACTIONS_ARTIFACT, KEEP_ACTIONS, encode_actions
 from morphbench.tasks.spec import EnvTask
 

@@ -30,18 +30,20 @@ from typing import Any, ClassVar
 import cma
 import numpy as np
 
-from morphbench.evaluation import ENV_STEPS_KEY, Evaluation
-from morphbench.params import Param
-from morphbench.protocols._gait import (
+from morphbench.core import (
     ACTION_CENTRE,
     ACTION_HALF_RANGE,
     ACTION_HIGH,
     ACTION_LOW,
+    Controller,
+    Episode,
     SineGait,
-    travelling_wave_phases,
+    run_episode,
 )
-from morphbench.protocols._rollout import Episode, run_episode
-from morphbench.protocols.base import Controller, Protocol
+from morphbench.evaluation import ENV_STEPS_KEY, Evaluation
+from morphbench.params import Param
+from morphbench.protocols._gait import travelling_wave_phases
+from morphbench.protocols.base import Protocol
 from morphbench.protocols.sine import DEFAULT_PERIOD, DEFAULT_WAVELENGTH
 from morphbench.rollouts import ACTIONS_ARTIFACT, KEEP_ACTIONS, encode_actions
 from morphbench.tasks.spec import EnvTask

@@ -39,7 +39,7 @@ from typing import Any
 
 import numpy as np
 
-from morphbench.design import MATERIAL_NAMES
+from morphbench.core import MATERIAL_NAMES
 from morphbench.sim import Body, Terrain, World
 
 ROBOT = "robot"

@@ -6,8 +6,8 @@ import math
 
 import numpy as np
 
-from morphbench.protocols._gait import SineGait, actuator_cells, travelling_wave_phases
-from morphbench.protocols._rollout import run_episode
+from morphbench.core import SineGait, run_episode
+from morphbench.protocols._gait import actuator_cells, travelling_wave_phases
 
 DESIGN = np.array(
     [
