@@ -11,7 +11,7 @@ probability ``rate`` from the same weights, retrying until the child is valid an
 
 from __future__ import annotations
 
-from collections.abc import Container, Sequence
+from collections.abc import Container, Iterable, Sequence
 
 import numpy as np
 from scipy import ndimage
@@ -32,7 +32,7 @@ from morphbench.core import (  # the materials and the shape limits are declared
 
 __all__ = [
     "ACTUATORS", "DEFAULT_SHAPE", "DESIGN_DTYPE", "EMPTY", "H_ACT", "MATERIALS", "MATERIAL_NAMES", "MAX_SHAPE",
-    "MUTATION_TRIES", "RIGID", "SAMPLE_WEIGHTS", "SOFT", "V_ACT", "DesignSpace", "InvalidDesignError",
+    "MUTATION_TRIES", "RIGID", "SAMPLE_WEIGHTS", "SOFT", "V_ACT", "DesignSet", "DesignSpace", "InvalidDesignError",
     "InvalidShapeError", "actuator_count", "shape_problem", "valid_mask",
 ]
 
@@ -207,6 +207,49 @@ class DesignSpace:
                 f"design text has {text[position]!r} at position {position}; digits are {EMPTY}..{V_ACT}"
             )
         return values.reshape(self.shape).astype(DESIGN_DTYPE)
+
+
+class DesignSet:
+    """Designs of one space identified by their encoding, e.g. every design a run has proposed.
+
+    The one bookkeeping of "seen" designs the optimizers share (so that none proposes a design
+    twice): ``design in seen``, ``seen.add(design)`` (True when it was not in the set yet),
+    ``seen.update(designs)``, ``len(seen)`` and ``seen.copy()``. :attr:`codes` holds the
+    encodings (:meth:`DesignSpace.encode`), e.g. for :meth:`DesignSpace.mutate`'s ``exclude``.
+
+    Args:
+        space: the designs' space (its :meth:`~DesignSpace.encode` identifies them).
+        designs: designs to start with.
+    """
+
+    def __init__(self, space: DesignSpace, designs: Iterable[np.ndarray] = ()) -> None:
+        self.space = space
+        self.codes: set[str] = set()
+        self.update(designs)
+
+    def __contains__(self, design: object) -> bool:
+        return self.space.encode(np.asarray(design)) in self.codes
+
+    def __len__(self) -> int:
+        return len(self.codes)
+
+    def add(self, design: np.ndarray) -> bool:
+        """Add ``design``; True when it was not in the set before."""
+        code = self.space.encode(design)
+        if code in self.codes:
+            return False
+        self.codes.add(code)
+        return True
+
+    def update(self, designs: Iterable[np.ndarray]) -> None:
+        """Add every design of ``designs``."""
+        self.codes.update(self.space.encode(design) for design in designs)
+
+    def copy(self) -> DesignSet:
+        """A set of the same designs that can grow on its own (e.g. the designs of one batch on top)."""
+        copied = DesignSet(self.space)
+        copied.codes = set(self.codes)
+        return copied
 
 
 _BATCH_FOUR_CONNECTED = np.stack([np.zeros((3, 3), bool), _FOUR_CONNECTED, np.zeros((3, 3), bool)])

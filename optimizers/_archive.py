@@ -13,7 +13,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from morphbench.api import Result
-from morphbench.design import DESIGN_DTYPE, MATERIALS, SAMPLE_WEIGHTS, DesignSpace
+from morphbench.design import DESIGN_DTYPE, MATERIALS, SAMPLE_WEIGHTS, DesignSet, DesignSpace
 
 QUICK_SAMPLE_TRIES = 8
 """Single random designs drawn first for a fresh proposal (almost always enough)."""
@@ -64,7 +64,7 @@ class DesignArchive:
     def __init__(self, space: DesignSpace, rng: np.random.Generator) -> None:
         self.space = space
         self.rng = rng
-        self.proposed: set[str] = set()
+        self.proposed = DesignSet(space)
         self.results: dict[str, Evaluated] = {}
         self.exhausted = False
         """True once :meth:`fresh_random` found no new design (reset when it finds one)."""
@@ -74,11 +74,11 @@ class DesignArchive:
 
     def is_new(self, design: np.ndarray) -> bool:
         """True when ``design`` was never proposed in this run."""
-        return self.space.encode(design) not in self.proposed
+        return design not in self.proposed
 
     def mark_proposed(self, design: np.ndarray) -> None:
         """Remember that ``design`` has been proposed."""
-        self.proposed.add(self.space.encode(design))
+        self.proposed.add(design)
 
     def record(self, result: Result) -> Evaluated | None:
         """Store a told result (the first one told wins for a repeated design) and return it.
@@ -87,7 +87,7 @@ class DesignArchive:
         (``info["rejected"]``, e.g. beyond the budget): it stays proposed but has no result.
         """
         code = self.space.encode(result.design)
-        self.proposed.add(code)
+        self.proposed.codes.add(code)
         if result.info.get("rejected"):
             return self.results.get(code)
         if code not in self.results:
@@ -112,12 +112,12 @@ class DesignArchive:
         """
         for _ in range(QUICK_SAMPLE_TRIES):
             design = self.space.sample(self.rng, 1)[0]
-            if self.space.encode(design) not in self.proposed:
+            if design not in self.proposed:
                 self.exhausted = False
                 return design
         if not self.exhausted:
             for candidate in self.space.sample(self.rng, FRESH_SAMPLE_TRIES):
-                if self.space.encode(candidate) not in self.proposed:
+                if candidate not in self.proposed:
                     return candidate
             self.exhausted = True
         return design
@@ -144,7 +144,7 @@ class DesignArchive:
         kept: dict[str, np.ndarray] = {}
         for child in children[changed]:
             code = self.space.encode(child)
-            if code not in self.proposed and code not in kept and self.space.validate(child) is None:
+            if code not in self.proposed.codes and code not in kept and self.space.validate(child) is None:
                 kept[code] = child
         return np.asarray(list(kept.values()), dtype=DESIGN_DTYPE).reshape(-1, *self.space.shape)
 
@@ -153,5 +153,5 @@ class DesignArchive:
 
         The child is not marked as proposed; call :meth:`mark_proposed` when it is asked.
         """
-        child = self.space.mutate(parent, self.rng, rate, exclude=self.proposed)
+        child = self.space.mutate(parent, self.rng, rate, exclude=self.proposed.codes)
         return self.fresh_random() if child is None else child

@@ -47,7 +47,7 @@ from typing import Any, ClassVar
 import numpy as np
 
 from morphbench.api import Candidate, Optimizer, Result
-from morphbench.design import ACTUATORS, DesignSpace
+from morphbench.design import ACTUATORS, DesignSet, DesignSpace
 from morphbench.params import Param, ParameterError
 from morphbench.rollouts import ACTIONS_ARTIFACT, KEEP_ACTIONS, decode_actions
 
@@ -164,7 +164,7 @@ class AIEA(Optimizer):
             )
         self.rng = np.random.default_rng(self.seed)
         self.evaluated: list[Evaluated] = []
-        self.codes: set[str] = set()
+        self.told = DesignSet(space)
         self.errors: dict[str, float] = {}
         self.centres: list[int] = []
         self.parents: list[Evaluated] = []
@@ -187,7 +187,7 @@ class AIEA(Optimizer):
             designs.setdefault(self.space.encode(design), design)
         return list(designs.values())
 
-    def _variation(self, taken: set[str]) -> list[np.ndarray]:
+    def _variation(self, taken: DesignSet) -> list[np.ndarray]:
         """Children of binary tournaments among the parents (AIEA.py:25-46)."""
         children: list[np.ndarray] = []
         wanted = self.params["offspring"]
@@ -200,13 +200,13 @@ class AIEA(Optimizer):
                 winner = a if a.fitness > b.fitness else b
             else:
                 winner = self.parents[0]
-            child = self.space.mutate(winner.design, self.rng, self.params["rate"], exclude=taken)
+            child = self.space.mutate(winner.design, self.rng, self.params["rate"], exclude=taken.codes)
             if child is not None:
-                taken.add(self.space.encode(child))
+                taken.add(child)
                 children.append(child)
         return children
 
-    def _local_search(self, taken: set[str]) -> list[np.ndarray]:
+    def _local_search(self, taken: DesignSet) -> list[np.ndarray]:
         """Distinct new mutants of the local-search centre (AIEA.py:49-62)."""
         centre = self.evaluated[self.centres[-1]].design
         children: list[np.ndarray] = []
@@ -214,9 +214,9 @@ class AIEA(Optimizer):
         for _ in range(wanted * TOURNAMENT_TRIES):
             if len(children) == wanted:
                 break
-            child = self.space.mutate(centre, self.rng, self.params["rate"], exclude=taken)
+            child = self.space.mutate(centre, self.rng, self.params["rate"], exclude=taken.codes)
             if child is not None:
-                taken.add(self.space.encode(child))
+                taken.add(child)
                 children.append(child)
         return children
 
@@ -304,7 +304,7 @@ class AIEA(Optimizer):
         remaining = max(1, self.params["budget"] - self.used)
         if not self.evaluated:
             return [Candidate(self.task, d) for d in self._initial(min(self.params["population"], remaining))]
-        taken = set(self.codes)
+        taken = self.told.copy()
         variation = self._variation(taken)
         children = variation + self._local_search(taken)
         if not children:
@@ -333,9 +333,9 @@ class AIEA(Optimizer):
             code = self.space.encode(result.design)
             if not result.info.get("cached"):
                 self.used += 1
-            if code in self.codes:
+            if code in self.told.codes:
                 continue
-            self.codes.add(code)
+            self.told.codes.add(code)
             actions = self._actions(result) if result.valid else None
             self.evaluated.append(Evaluated(code, np.asarray(result.design), float(result.fitness), actions))
         if not self.evaluated:

@@ -248,7 +248,7 @@ class BayesianOptimization(Optimizer):
         codes = [self.space.encode(d) for d in designs]
         first: dict[str, int] = {}
         for position, code in enumerate(codes):
-            if code not in self.archive.proposed:
+            if code not in self.archive.proposed.codes:
                 first.setdefault(code, position)
         if not first:
             return designs[:0]

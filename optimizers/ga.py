@@ -31,6 +31,7 @@ from morphbench.design import (
     MATERIALS,
     MUTATION_TRIES,
     SAMPLE_WEIGHTS,
+    DesignSet,
     DesignSpace,
 )
 from morphbench.params import Param
@@ -59,14 +60,14 @@ class GeneticAlgorithm(Optimizer):
     def __init__(self, space: DesignSpace, tasks: Sequence[str], seed: int, **params: Any) -> None:
         super().__init__(space, tasks, seed, **params)
         self.rng = np.random.default_rng(self.seed)
-        self.seen: set[str] = set()
+        self.seen = DesignSet(space)
         self.population: list[Result] = []
         self.used = 0
 
     def _fresh_random(self) -> np.ndarray | None:
         for _ in range(FRESH_ROUNDS):
             for design in self.space.sample(self.rng, FRESH_BATCH):
-                if self.space.encode(design) not in self.seen:
+                if design not in self.seen:
                     return design
         return None
 
@@ -94,7 +95,7 @@ class GeneticAlgorithm(Optimizer):
             design = self._child() if self.population else self._fresh_random()
             if design is None:  # the design space is used up: stop searching this generation
                 break
-            self.seen.add(self.space.encode(design))
+            self.seen.add(design)
             fresh.append(design)
         if not fresh:
             known = self.population[0].design if self.population else self.space.sample(self.rng, 1)[0]
@@ -120,7 +121,7 @@ class GeneticAlgorithm(Optimizer):
         for _ in range(PARENT_TRIES):
             parent = self.population[self.rng.integers(len(self.population))]
             child = self.mutate(parent.design)
-            if child is not None and self.space.encode(child) not in self.seen:
+            if child is not None and child not in self.seen:
                 return child
         return self._fresh_random()
 

@@ -8,7 +8,7 @@ from typing import Any, ClassVar
 import numpy as np
 
 from morphbench.api import Candidate, Optimizer, Result
-from morphbench.design import DesignSpace
+from morphbench.design import DesignSet, DesignSpace
 from morphbench.params import Param
 
 FRESH_SAMPLE_ROUNDS = 50
@@ -27,7 +27,7 @@ class RandomSearch(Optimizer):
     def __init__(self, space: DesignSpace, tasks: Sequence[str], seed: int, **params: Any) -> None:
         super().__init__(space, tasks, seed, **params)
         self.rng = np.random.default_rng(self.seed)
-        self.seen: set[str] = set()
+        self.seen = DesignSet(space)
 
     def ask(self) -> list[Candidate]:
         """Propose up to ``batch`` designs not proposed before (fewer near the end of the budget).
@@ -39,9 +39,7 @@ class RandomSearch(Optimizer):
         batch: list[Candidate] = []
         for _ in range(FRESH_SAMPLE_ROUNDS):
             for design in self.space.sample(self.rng, wanted):
-                code = self.space.encode(design)
-                if code not in self.seen and len(batch) < wanted:
-                    self.seen.add(code)
+                if len(batch) < wanted and self.seen.add(design):
                     batch.append(Candidate(self.task, design))
             if len(batch) == wanted:
                 break

@@ -34,7 +34,7 @@ from sklearn.ensemble import BaggingRegressor
 from sklearn.tree import DecisionTreeRegressor
 
 from morphbench.api import Candidate, Optimizer, Result
-from morphbench.design import DesignSpace
+from morphbench.design import DesignSet, DesignSpace
 from morphbench.optimizers._archive import one_hot
 from morphbench.params import Param
 
@@ -62,9 +62,9 @@ class RFEA(Optimizer):
     def __init__(self, space: DesignSpace, tasks: Sequence[str], seed: int, **params: Any) -> None:
         super().__init__(space, tasks, seed, **params)
         self.rng = np.random.default_rng(self.seed)
-        self.seen: set[str] = set()
+        self.seen = DesignSet(space)
         self.evaluated: list[Result] = []
-        self.known: set[str] = set()
+        self.known = DesignSet(space)
         self.used = 0
 
     def survivor_count(self) -> int:
@@ -73,20 +73,18 @@ class RFEA(Optimizer):
         share = self.params["survival"] * max(0, budget - self.used - 1) / (budget - 1)
         return min(len(self.evaluated), max(2, math.ceil(self.params["population"] * share)))
 
-    def _fresh_random(self, count: int, taken: set[str]) -> list[np.ndarray]:
-        """Up to ``count`` distinct random valid designs whose codes are not in ``taken`` (added to it)."""
+    def _fresh_random(self, count: int, taken: DesignSet) -> list[np.ndarray]:
+        """Up to ``count`` distinct random valid designs not in ``taken`` (added to it)."""
         designs: list[np.ndarray] = []
         for _ in range(count * PARENT_TRIES):
             if len(designs) == count:
                 break
             design = self.space.sample(self.rng, 1)[0]
-            code = self.space.encode(design)
-            if code not in taken:
-                taken.add(code)
+            if taken.add(design):
                 designs.append(design)
         return designs
 
-    def _candidates(self, parents: list[Result], taken: set[str]) -> list[np.ndarray]:
+    def _candidates(self, parents: list[Result], taken: DesignSet) -> list[np.ndarray]:
         """Distinct valid mutants, not in ``taken`` (added to it), of parents drawn uniformly at random."""
         pool: list[np.ndarray] = []
         wanted = self.params["candidates"]
@@ -94,9 +92,9 @@ class RFEA(Optimizer):
             if len(pool) == wanted:
                 break
             parent = parents[self.rng.integers(len(parents))]
-            child = self.space.mutate(parent.design, self.rng, self.params["rate"], exclude=taken)
+            child = self.space.mutate(parent.design, self.rng, self.params["rate"], exclude=taken.codes)
             if child is not None:
-                taken.add(self.space.encode(child))
+                taken.add(child)
                 pool.append(child)
         return pool
 
@@ -121,7 +119,7 @@ class RFEA(Optimizer):
         again: the harness answers it from the records and stops the run at its stall limit.
         """
         remaining = max(1, self.params["budget"] - self.used)
-        taken = set(self.seen)
+        taken = self.seen.copy()
         if not self.evaluated:
             chosen = self._fresh_random(min(self.params["population"], remaining), taken)
         else:
@@ -140,7 +138,7 @@ class RFEA(Optimizer):
         if not chosen:
             best = max(self.evaluated, key=lambda r: r.fitness) if self.evaluated else None
             chosen = [best.design if best is not None else self.space.sample(self.rng, 1)[0]]
-        self.seen.update(self.space.encode(d) for d in chosen)
+        self.seen.update(chosen)
         return [Candidate(self.task, d) for d in chosen]
 
     def tell(self, results: list[Result]) -> None:
@@ -150,7 +148,5 @@ class RFEA(Optimizer):
                 continue
             if not result.info.get("cached"):
                 self.used += 1
-            code = self.space.encode(result.design)
-            if code not in self.known:
-                self.known.add(code)
+            if self.known.add(result.design):
                 self.evaluated.append(result)

@@ -9,7 +9,7 @@ from hypothesis import strategies as st
 from hypothesis.extra.numpy import arrays
 
 from morphbench import EMPTY, H_ACT, RIGID, SOFT, V_ACT, DesignSpace, InvalidDesignError
-from morphbench.design import SAMPLE_WEIGHTS, actuator_count
+from morphbench.design import SAMPLE_WEIGHTS, DesignSet, actuator_count
 
 BIPED = np.array([[3, 3, 3, 3, 3], [3, 3, 3, 3, 3], [3, 3, 0, 3, 3], [3, 3, 0, 3, 3], [3, 3, 0, 3, 3]])
 shapes = st.tuples(st.integers(1, 10), st.integers(1, 10))
@@ -158,3 +158,15 @@ def test_decode_refuses_bad_text(text: str, message: str) -> None:
 def test_shapes_must_be_positive() -> None:
     with pytest.raises(ValueError, match="two positive integers"):
         DesignSpace((0, 5))
+
+
+def test_a_design_set_knows_its_designs_by_their_encoding_and_copies_grow_on_their_own() -> None:
+    space = DesignSpace()
+    seen = DesignSet(space, [BIPED])
+    other = space.sample(np.random.default_rng(0), 1)[0]
+    assert BIPED in seen and BIPED.astype(np.int8) in seen and other not in seen and len(seen) == 1
+    assert seen.add(other) and not seen.add(other.copy()) and len(seen) == 2
+    batch = seen.copy()
+    batch.add(space.mutate(other, np.random.default_rng(1), 0.5, exclude=batch.codes))
+    assert len(batch) == 3 and len(seen) == 2
+    assert seen.codes == {space.encode(BIPED), space.encode(other)}

@@ -99,7 +99,7 @@ def test_rejected_offspring_are_replaced_by_brand_new_random_genomes() -> None:
     offspring = dict(optimizer.population)
     ancestors = optimizer.reproduction.ancestors
     assert all(ancestors[key] for key in offspring), "the next generation are children of two parents"
-    seen = set(optimizer.archive.proposed)
+    seen = set(optimizer.archive.proposed.codes)
     accepted: list[int] = []
     for key, genome in offspring.items():
         code = optimizer.space.encode(genome_design(genome, optimizer.config, optimizer.inputs, (5, 5)))
