@@ -35,7 +35,7 @@ from morphbench.executors import WORKER_MEMORY_BYTES, ExecutorError, make_execut
 from morphbench.leaderboard.cli import register_commands as register_report_commands
 from morphbench.store_cli import register_commands as register_store_commands
 from morphbench.study_cli import register_commands as register_study_commands
-from morphbench.tasks.cli import register_commands as register_show_command
+from morphbench.show import register_commands as register_show_command
 from morphbench.verify import register_command as register_verify_command
 from morphbench.harness import DEFAULT_PROTOCOL, STALL_LIMIT, PlanError, execute, plan_runs
 from morphbench.params import ParameterError, parse_assignments, parse_spec

@@ -7,7 +7,7 @@ For each task of a comparison key the best distinct designs any method found
 the evaluation's record (``Protocol.controller(design, evaluation)`` with the recorded ``info`` and
 artifacts, read and checked by :func:`morphbench.leaderboard.loading.read_evaluation_detail`),
 the episode is played from ``reset(seed=info["reset_seed"])`` and written as a GIF that plays
-in real time (every :data:`morphbench.tasks.cli.GIF_STRIDE`-th control step), with the replayed
+in real time (every :data:`morphbench.tasks.render.GIF_STRIDE`-th control step), with the replayed
 return beside the recorded fitness in the caption.
 
 Unlike the rest of the leaderboard, the gallery needs the tasks (and, for animations, the
@@ -26,6 +26,7 @@ from pathlib import Path
 
 import numpy as np
 
+from morphbench.core import run_episode
 from morphbench.leaderboard.loading import UNKNOWN_VERSION, read_evaluation_detail
 from morphbench.leaderboard.metrics import KeyResult
 from morphbench.leaderboard.naming import file_stem
@@ -165,7 +166,7 @@ def _replay(result: KeyResult, spec: object, task: str, store: Path, run_id: str
     """Frames and return of the recorded controller's episode of one evaluation."""
     from morphbench.evaluation import Evaluation
     from morphbench.registry import PROTOCOLS
-    from morphbench.tasks.cli import GIF_STRIDE
+    from morphbench.tasks.render import GIF_STRIDE
 
     detail = read_evaluation_detail(store, run_id, task, digits)
     reset_seed = detail.info.get("reset_seed")
@@ -174,17 +175,14 @@ def _replay(result: KeyResult, spec: object, task: str, store: Path, run_id: str
     protocol = PROTOCOLS.get(result.key.protocol)(**json.loads(result.key.protocol_params))
     controller = protocol.controller(design, Evaluation(detail.fitness, detail.info, detail.artifacts))
     env = spec.make_env(design, render_mode="rgb_array", cell_pixels=GALLERY_CELL_PIXELS)
+    frames: list[np.ndarray] = []
+
+    def watch(taken: int) -> None:
+        if taken % GIF_STRIDE == 0:
+            frames.append(env.render())
+
     try:
-        observation, _ = env.reset(seed=reset_seed)
-        frames = [env.render()]
-        total, taken, done = 0.0, 0, False
-        while taken < spec.max_episode_steps and not done:
-            observation, reward, terminated, truncated, _ = env.step(controller(observation, taken))
-            total += float(reward)
-            taken += 1
-            done = terminated or truncated
-            if taken % GIF_STRIDE == 0:
-                frames.append(env.render())
+        episode = run_episode(env, controller, reset_seed, spec.max_episode_steps, watch=watch)
     finally:
         env.close()
-    return frames, total
+    return frames, episode.episode_return

@@ -17,7 +17,7 @@ as JSON data), :mod:`~morphbench.tasks.base` (the shared environment machinery),
 environments), :mod:`~morphbench.tasks.observations` (observation components and their
 assembly), :mod:`~morphbench.tasks.features` (UpStepper's terrain sensor),
 :mod:`~morphbench.tasks.render` (frames, PNG and GIF), :mod:`~morphbench.tasks.examples`
-(hand-made designs and gaits that solve each task), :mod:`~morphbench.tasks.cli` (``bench show``).
+(hand-made designs and gaits that solve each task). ``bench show`` is :mod:`morphbench.show`.
 """
 
 from morphbench.tasks.robot_tasks import (

@@ -40,6 +40,8 @@ EDGE_DARKENING = 0.6
 GIF_FRAME_MS = 20
 """Duration of one GIF frame (ms). Browsers slow down frames shorter than 20 ms, so a GIF
 shows every second control step (10 ms each) to play in real time."""
+GIF_STRIDE = max(1, round(GIF_FRAME_MS / 10))
+"""Control steps (10 ms each) per GIF frame, so that the GIF plays in real time."""
 
 
 def _edge(colour: tuple[int, int, int]) -> tuple[int, int, int]:

@@ -84,6 +84,20 @@ def test_the_simulator_imports_only_itself_and_the_core(path: Path) -> None:
     assert not [name for name in imported_modules(path) if within(name, THIRD_PARTY_MODELS)]
 
 
+@pytest.mark.parametrize("path", source_files("tasks"), ids=lambda path: str(path.relative_to(ROOT / "tasks")))
+def test_the_tasks_import_only_the_simulator_the_design_space_and_the_core(path: Path) -> None:
+    ours = {name for name in imported_modules(path) if name.startswith("morphbench")}
+    allowed = ("morphbench.tasks", "morphbench.sim", "morphbench.design", "morphbench.core")
+    outside = sorted(name for name in ours if not within(name, allowed))
+    assert not outside, f"{path.name} imports {outside}: the protocols and the harness import the tasks, not back"
+
+
+def test_importing_the_tasks_loads_no_protocol_harness_or_optimizer_api() -> None:
+    ours = {m for m in modules_after_import("morphbench.tasks") if m.startswith("morphbench")}
+    allowed = ("morphbench.tasks", "morphbench.sim", "morphbench.design", "morphbench.core")
+    assert all(within(m, allowed) or m == "morphbench" for m in ours), sorted(ours)
+
+
 @pytest.mark.parametrize("path", source_files("optimizers"), ids=lambda path: path.name)
 def test_an_optimizer_imports_only_the_optimizer_api(path: Path) -> None:
     ours = {name for name in imported_modules(path) if name.startswith("morphbench")}
@@ -138,6 +152,7 @@ def test_the_old_homes_of_the_basics_still_offer_them() -> None:
     from morphbench.protocols.base import Controller
     from morphbench.sim.constants import ACTION_RANGE
     from morphbench.tasks.base import ACTION_LOW
+    from morphbench.tasks.cli import register_commands
     from morphbench.tasks.examples import PeriodicGait
 
     core = morphbench.core
@@ -145,3 +160,4 @@ def test_the_old_homes_of_the_basics_still_offer_them() -> None:
     assert (Episode, run_episode, Controller, PeriodicGait) == (core.Episode, core.run_episode, core.Controller, core.SineGait)
     assert ACTION_RANGE == (ACTION_LOW, ACTION_HIGH) == (core.ACTION_LOW, core.ACTION_HIGH) and ACTION_CENTRE == 1.1
     assert DesignSpace().shape == core.DEFAULT_SHAPE
+    assert register_commands.__module__ == "morphbench.show"

@@ -10,7 +10,7 @@ from PIL import Image
 
 from morphbench.design import H_ACT, RIGID, SOFT, V_ACT
 from morphbench.tasks import ROBOT_TASKS, WALKER
-from morphbench.tasks.cli import register_commands
+from morphbench.show import register_commands
 from morphbench.tasks.render import MATERIAL_COLOURS, TERRAIN
 
 
