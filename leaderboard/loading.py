@@ -33,7 +33,7 @@ from pathlib import Path
 
 import numpy as np
 
-from morphbench.design import MAX_SHAPE
+from morphbench.core import MAX_SHAPE
 from morphbench.store import FINAL_STATUSES, RunRecord, RunStore, StoreError, canonical_json
 
 MAX_NAME_CHARS = 100
@@ -41,7 +41,7 @@ MAX_NAME_CHARS = 100
 MAX_TEXT_CHARS = 100_000
 """Longest text accepted in any run field (parameters, machine description, reason)."""
 MAX_CELLS = MAX_SHAPE[0] * MAX_SHAPE[1]
-"""Largest design (rows x cols) accepted: that of morphbench.design.MAX_SHAPE, the largest `bench run` makes."""
+"""Largest design (rows x cols) accepted: that of morphbench.core.MAX_SHAPE, the largest `bench run` makes."""
 MAX_BUDGET = 10_000_000
 """Largest per-task budget accepted; larger values are taken as a damaged store."""
 RANKED_STATUSES: tuple[str, ...] = ("finished", "stalled")

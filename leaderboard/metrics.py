@@ -47,6 +47,7 @@ from dataclasses import dataclass, field, replace
 import numpy as np
 from scipy import stats
 
+from morphbench.core import MATERIALS
 from morphbench.leaderboard.defaults import (
     CONFIDENCE,
     DIVERSITY_POOLINGS,
@@ -74,7 +75,7 @@ from morphbench.leaderboard.quality_diversity import Archive, archive_of, pooled
 
 BEST_DESIGNS_SHOWN = 4
 """Distinct best designs kept per method and task for the renders."""
-N_MATERIALS = 5
+N_MATERIALS = len(MATERIALS)
 PROVENANCE_CHARS = 48
 """Longest version or git revision shown in a caption (a git hash with ``+dirty`` is 46)."""
 

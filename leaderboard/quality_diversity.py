@@ -35,11 +35,11 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from morphbench.core import ACTUATORS as ACTUATOR_MATERIALS  # horizontal and vertical actuators
+
 ARCHIVE_BINS: tuple[int, int] = (10, 10)
 """Cells of the archive along (size, actuation)."""
 DESCRIPTORS: tuple[str, str] = ("size (share of cells filled)", "actuation (share of voxels that are actuators)")
-ACTUATOR_MATERIALS: tuple[int, ...] = (3, 4)
-"""Horizontal and vertical actuators (morphbench.design's H_ACT, V_ACT)."""
 
 
 @dataclass
