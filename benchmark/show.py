@@ -89,7 +89,7 @@ def parse_design(digits: str, shape: str | None) -> np.ndarray:
     return DesignSpace(dims).decode(digits)
 
 
-def _controller(task: Any, design: np.ndarray, protocol_text: str, seed: int) -> tuple[Any, int]:
+def _controller(task: Any, design: np.ndarray, protocol_text: str, seed: int) -> tuple[Controller, int]:
     """The protocol's controller for ``design`` and the reset seed to replay it from."""
     name, params = parse_spec(protocol_text)
     protocol = PROTOCOLS.get(name)(**params)
