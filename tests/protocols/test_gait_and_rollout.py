@@ -68,3 +68,18 @@ def test_episode_is_capped_at_max_steps(task, design):
     env = task.make_env(design)
     episode = run_episode(env, lambda obs, t: np.full(env.action_space.shape, 1.1, np.float32), 0, 10)
     assert episode.length == 10
+
+
+def test_without_a_step_limit_the_episode_runs_until_the_environment_ends_it_and_is_watched_throughout(task, design):
+    env = task.make_env(design)
+    watched: list[int] = []
+    episode = run_episode(env, lambda obs, t: np.full(env.action_space.shape, 1.1, np.float32), 0, watch=watched.append)
+    assert episode.length == task.max_episode_steps and episode.truncated and not episode.terminated
+    assert watched == list(range(task.max_episode_steps + 1))  # after the reset, then after every step
+    assert isinstance(episode.info, dict)
+
+
+def test_a_step_limit_below_the_time_limit_stops_the_episode_untruncated(task, design):
+    env = task.make_env(design)
+    episode = run_episode(env, lambda obs, t: np.full(env.action_space.shape, 1.1, np.float32), 0, 10)
+    assert (episode.length, episode.truncated, episode.terminated) == (10, False, False)
