@@ -48,6 +48,7 @@ from dataclasses import dataclass, field, replace
 import numpy as np
 from scipy import stats
 
+from morphbench.core import MATERIALS
 from morphbench.leaderboard.defaults import (
     CONFIDENCE,
     DIVERSITY_POOLINGS,
@@ -76,7 +77,7 @@ from morphbench.store import canonical_json
 
 BEST_DESIGNS_SHOWN = 4
 """Distinct best designs kept per method and task for the renders."""
-N_MATERIALS = 5
+N_MATERIALS = len(MATERIALS)
 PROVENANCE_CHARS = 48
 """Longest version or git revision shown in a caption (a git hash with ``+dirty`` is 46)."""
 
