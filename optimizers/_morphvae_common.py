@@ -19,7 +19,7 @@ import torch
 from torch import nn
 
 from morphbench.api import Result
-from morphbench.design import DESIGN_DTYPE, MATERIALS, DesignSpace
+from morphbench.design import DESIGN_DTYPE, MATERIALS, DesignSet, DesignSpace
 
 N_MATERIALS = len(MATERIALS)
 RANDOM_FALLBACK_ROUNDS = 64
@@ -68,7 +68,7 @@ class TaskRecords:
         tasks: the run's task names.
 
     Attributes:
-        seen: per task, the encodings of every design told back (valid or not, cached or not).
+        seen: per task, every design told back (valid or not, cached or not).
         pool_designs: per task, the valid evaluated designs in the order told, each
             ``(rows, cols)``.
         pool_fitness: per task, their raw fitness, aligned with ``pool_designs``.
@@ -76,7 +76,7 @@ class TaskRecords:
 
     def __init__(self, space: DesignSpace, tasks: Sequence[str]) -> None:
         self.space = space
-        self.seen: dict[str, set[str]] = {task: set() for task in tasks}
+        self.seen: dict[str, DesignSet] = {task: DesignSet(space) for task in tasks}
         self.pool_designs: dict[str, list[np.ndarray]] = {task: [] for task in tasks}
         self.pool_fitness: dict[str, list[float]] = {task: [] for task in tasks}
 
@@ -99,9 +99,7 @@ class TaskRecords:
             )
         if "rejected" in result.info:
             return False
-        code = self.space.encode(np.asarray(result.design))
-        first_time = code not in self.seen[result.task]
-        self.seen[result.task].add(code)
+        first_time = self.seen[result.task].add(np.asarray(result.design))
         if not ((first_time or repeats) and result.valid) or "error" in result.info:
             return False
         self.pool_designs[result.task].append(np.asarray(result.design, dtype=DESIGN_DTYPE))

@@ -255,7 +255,7 @@ class MorphVAE(Optimizer):
                     explore_quota=quota,
                     pool=self.records.pool_array(task),
                     threshold=p["similarity_threshold"],
-                    exclude=set(self.records.seen[task]) if p["novelty"] == "run" else set(),
+                    exclude=set(self.records.seen[task].codes) if p["novelty"] == "run" else set(),
                     max_queries=p["max_queries"],
                     fallback_queries=p["fallback_queries"],
                     rng=self.rng,

@@ -196,7 +196,7 @@ class RoboGAN(Optimizer):
                 return self.generator.sample(ids, self.torch_generator).reshape(count, *self.space.shape)
 
             designs, fallback = collect_new_designs(
-                self.space, sample, self.params["population"], set(self.records.seen[task]),
+                self.space, sample, self.params["population"], set(self.records.seen[task].codes),
                 self.params["max_queries"], self.rng,
             )
             self.proposals[task] = designs
@@ -208,7 +208,7 @@ class RoboGAN(Optimizer):
         wanted = self.params["population"] - self.survivor_count
         offspring: dict[str, list[np.ndarray]] = {}
         for task in self.tasks:
-            exclude = set(self.records.seen[task])
+            exclude = set(self.records.seen[task].codes)
             parents = self.survivors[task]
             children: list[np.ndarray] = []
             while parents and len(children) < wanted:

@@ -89,7 +89,7 @@ def test_invalid_failed_and_rejected_results_are_never_positives() -> None:
     results += [Result("A", c.design, float(i), True) for i, c in enumerate(proposals[10:])]
     optimizer.tell(results)
     assert optimizer.log[0].positive_fitness["A"] == pytest.approx(np.mean(range(10)))
-    assert SPACE.encode(proposals[8].design) not in optimizer.records.seen["A"]
+    assert proposals[8].design not in optimizer.records.seen["A"]
 
 
 def test_training_pulls_the_generator_towards_the_positives(tmp_path: Path) -> None:
