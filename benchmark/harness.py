@@ -244,6 +244,7 @@ def plan_runs(
             given[BUDGET_PARAMETER] = budget
         try:
             params = resolve_params(optimizer_name, declared, given)
+            optimizer_class.check_parameters(params)
         except ParameterError as error:
             raise PlanError(str(error)) from error
         groups = [task_names] if optimizer_class.multitask else [[name] for name in task_names]
@@ -577,6 +578,7 @@ class _Run:
             placeholder.fitness = outcome.fitness
             placeholder.info = outcome.info
         placeholder.seconds = outcome.seconds
+        placeholder.cpu_seconds = outcome.cpu_seconds
         return placeholder
 
     def execute(self) -> tuple[str, str | None]:

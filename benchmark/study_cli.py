@@ -1,13 +1,17 @@
 """The `bench study` command: the protocol-fidelity study (see :mod:`morphbench.study`).
 
-    bench study run [--store PATH] [--protocol LABEL ...] [--reference-designs N]
-                    [--workers N] [--executor process | ray[:ADDRESS]]
+    bench study run [--store PATH] [--protocol LABEL ...] [--task NAME ...]
+                    [--reference-designs N] [--workers N] [--executor process | ray[:ADDRESS]]
     bench study report [--store PATH ...] --out DIR
     bench study sample --out FILE
 
 ``run`` scores the shipped design sample under the study's protocols through the ordinary
 harness into a run store; re-running it resumes, and finished runs are not repeated. ``report``
-writes the table (Markdown, JSON) and the figure. ``sample`` draws a new sample (the shipped one
+writes the table (Markdown, JSON) and the figure; each JSON row names the protocol, its parameters,
+the task version and the simulator version the study's runs recorded, so the leaderboard can state
+each task's agreement for exactly the protocol its runs used (the package ships a copy as
+``morphbench/leaderboard/protocol_fidelity.json``: regenerate it with ``bench study report --store
+studies/protocol-study.sqlite --out DIR`` and copy ``DIR/protocol-fidelity.json`` there). ``sample`` draws a new sample (the shipped one
 was drawn with its defaults); it is only needed to change the study itself.
 """
 
@@ -49,12 +53,18 @@ def _run(args: argparse.Namespace) -> int:
         print(f"bench study run: --reference-designs must be at least 3, got {args.reference_designs}", file=sys.stderr)
         return EXIT_USAGE
     sample = load_sample()
+    tasks = args.task or list(sample)
+    unknown = [task for task in tasks if task not in sample]
+    if unknown:
+        print(f"bench study run: {unknown[0]!r} is not a task of the study; its tasks are {', '.join(sample)}", file=sys.stderr)
+        return EXIT_USAGE
     specs = []
     try:
         for protocol in STUDY_PROTOCOLS:
             if protocol.label not in chosen:
                 continue
-            for task, designs in sample.items():
+            for task in tasks:
+                designs = sample[task]
                 budget = min(len(designs), args.reference_designs) if protocol.reference else len(designs)
                 specs += plan_runs(
                     [SAMPLE_OPTIMIZER], [task], seeds=[0], budget=budget,
@@ -74,13 +84,20 @@ def _label(name: str, params: Any) -> str | None:
     return None if protocol is None else protocol.label
 
 
+def _result_free(name: str) -> frozenset[str]:
+    from morphbench.registry import PROTOCOLS
+
+    return PROTOCOLS.get(name).result_free
+
+
 def _report(args: argparse.Namespace) -> int:
     from morphbench.leaderboard.protocol_fidelity import write_report
     from morphbench.store import StoreError
 
     try:
         written = write_report(
-            args.store, args.out, _label, [p.label for p in STUDY_PROTOCOLS], reference_protocol().label
+            args.store, args.out, _label, [p.label for p in STUDY_PROTOCOLS], reference_protocol().label,
+            _result_free,
         )
     except (StoreError, ValueError) as error:
         print(f"bench study report: {error}", file=sys.stderr)
@@ -114,6 +131,10 @@ def register_commands(commands: Any) -> None:
     run.add_argument(
         "--protocol", nargs="+", metavar="LABEL",
         help=f"only these of the study's protocols ({', '.join(p.label for p in STUDY_PROTOCOLS)}; default all)",
+    )
+    run.add_argument(
+        "--task", nargs="+", metavar="NAME",
+        help="only these of the study's tasks, scored in this order (default all six, alphabetically)",
     )
     run.add_argument(
         "--reference-designs", type=int, default=REFERENCE_DESIGNS, metavar="N",

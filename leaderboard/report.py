@@ -9,9 +9,11 @@ Layout of the output folder (one sub-folder per comparison key, named by :func:`
     <key>/figures/{aggregates,profiles,improvement,ecdf}.{png,svg}     intervals and aggregates
     <key>/figures/task-<task>.png, designs-<task>.png, archive-<task>.png   (per task, for the site)
     <key>/figures/pilot-tsne.{png,svg}                      (with --tsne)
+    <key>/figures/diagnostics-<method>.{png,svg}   what each method's optimizer reported per generation
     <key>/data/curves.csv          the curves behind the figures: task, method, evaluations, mean, band
     <key>/data/run-results.csv     one row per run and task: final best, normalised score, QD, cost
     <key>/data/profiles.csv, ecdf.csv   the performance profiles and runtime ECDFs behind the figures
+    <key>/data/diagnostics.csv     the diagnostics behind their figures (for methods that reported any)
 """
 
 from __future__ import annotations
@@ -26,6 +28,8 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 from morphbench.leaderboard import aggregate_plots, plots, summaries
+from morphbench.leaderboard.agreement import annotate, annotate_task_table, note_undiscriminating, task_agreements
+from morphbench.leaderboard.diagnostics import diagnostics_csv, diagnostics_figure, method_diagnostics
 from morphbench.leaderboard.aggregates import KeyAggregates, key_aggregates
 from morphbench.leaderboard.defaults import (
     ALPHA,
@@ -41,6 +45,7 @@ from morphbench.leaderboard.loading import UNKNOWN_VERSION, ComparisonKey, Datas
 from morphbench.leaderboard.metrics import KeyResult, analyse, check_metric_options
 from morphbench.leaderboard.naming import file_stem
 from morphbench.leaderboard.pilot import PilotError, overlap_table, pilot_analysis, pilot_figure
+from morphbench.leaderboard.protocol_fidelity import Study, load_study
 from morphbench.leaderboard.statistics import TESTED_METRICS, KeyStatistics, key_statistics
 from morphbench.leaderboard.tables import (
     TABLE_FORMATS,
@@ -57,6 +62,10 @@ from morphbench.leaderboard.tables import (
     task_table,
 )
 
+DIAGNOSTICS_CAPTION = ("What each method's optimizer reported per generation (Optimizer.record): one panel per "
+                       "key, one line per task (median over runs with the min-max band), run-wide keys in their "
+                       "own panels; numbers in data/diagnostics.csv.")
+"""The caption of the diagnostics figures, in the report and on the site."""
 TASK_FIGURE_FORMATS: tuple[str, ...] = ("png",)
 """Per-task figures (one task's panels, its best designs) are drawn for pages, in PNG only."""
 
@@ -76,6 +85,9 @@ class ReportOptions:
             (every run of every method pooled, the previous leaderboard's choice).
         gallery: draw each task's best designs in its world (site only; needs the tasks installed).
         animations: best designs per task whose recorded controller is animated (site only; 0: none).
+        fidelity: the protocol-fidelity study file whose agreement with the paper preset the tables
+            state per task (``bench study report``'s ``protocol-fidelity.json``); ``None``: the one
+            shipped with the package.
     """
 
     fractions: Sequence[float] = REACH_FRACTIONS
@@ -87,6 +99,7 @@ class ReportOptions:
     diversity_pooling: str = POOL_RUNS
     gallery: bool = True
     animations: int = ANIMATED_DESIGNS
+    fidelity: str | os.PathLike[str] | None = None
 
     def __post_init__(self) -> None:
         check_metric_options(self.fractions, self.top_percents, self.diversity_pooling)
@@ -116,6 +129,8 @@ class KeyReport:
         pvalue_tables: task -> the pairwise p-value tables.
         figures: figure role -> file names (relative to the key folder), e.g. ``curves``.
         task_figures: task -> (figure file, designs figure file, archive figure file).
+        diagnostics: method label -> its diagnostics figure files, for the methods whose optimizer
+            reported diagnostics (:mod:`morphbench.leaderboard.diagnostics`).
         pilot_note: why the pilot analysis is absent, if it was asked for.
         aggregates: the across-task analysis.
         verification: run id -> verification status, for the runs a verification looked at.
@@ -131,6 +146,7 @@ class KeyReport:
     pvalue_tables: dict[str, list[Table]] = field(default_factory=dict)
     figures: dict[str, list[str]] = field(default_factory=dict)
     task_figures: dict[str, tuple[str, str, str]] = field(default_factory=dict)
+    diagnostics: dict[str, list[str]] = field(default_factory=dict)
     pilot_note: str = ""
 
 
@@ -159,22 +175,25 @@ def build_report(dataset: Dataset, out: str | os.PathLike[str], options: ReportO
         One :class:`KeyReport` per comparison key.
 
     Raises:
-        ValueError: a verification status is not one of the three.
+        ValueError: a verification status is not one of the three, or the fidelity study file is
+            unreadable or malformed.
     """
     options = options or ReportOptions()
     statuses = check_verification(verification)
+    study = load_study(options.fidelity)
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
     reports = []
     for result in analyse(dataset, options.fractions, options.top_percents, options.confidence,
                           options.diversity_pooling):
-        reports.append(_write_key(result, out, options, statuses))
+        reports.append(_write_key(result, out, options, statuses, study))
     _write_excluded(dataset, out)
     (out / "report.md").write_text(_markdown_report(dataset, reports), encoding="utf-8")
     return reports
 
 
-def _write_key(result: KeyResult, out: Path, options: ReportOptions, verification: dict[str, str]) -> KeyReport:
+def _write_key(result: KeyResult, out: Path, options: ReportOptions, verification: dict[str, str],
+               study: Study) -> KeyReport:
     statistics = key_statistics(result, options.alpha)
     aggregates = key_aggregates(result, options.confidence)
     run_ids = {run.run_id for run in result.runs}
@@ -201,8 +220,13 @@ def _write_key(result: KeyResult, out: Path, options: ReportOptions, verificatio
     report.tables += [metric_table(result, statistics, metric, options.alpha) for metric in result.metrics]
     report.tables += [rank_table(result, metric) for metric in result.metrics]
     report.tables.append(runs_table(result, report.verification))
+    agreements = task_agreements(result, study)
+    for table in report.tables:
+        annotate(table, result, agreements, study)
+    note_undiscriminating(report.tables[0], agreements, study)
     for task in result.tasks:
         report.task_tables[task] = task_table(result, statistics, task, options.alpha)
+        annotate_task_table(report.task_tables[task], agreements[task], result, study)
         report.pvalue_tables[task] = [pvalue_table(result, statistics, task, metric) for metric in TESTED_METRICS]
     for table in [*report.tables, *report.task_tables.values(), *(t for ts in report.pvalue_tables.values() for t in ts)]:
         table.write(tables_dir, TABLE_FORMATS)
@@ -218,6 +242,7 @@ def _write_key(result: KeyResult, out: Path, options: ReportOptions, verificatio
                        ("improvement", aggregate_plots.improvement_figure), ("ecdf", aggregate_plots.ecdf_figure)):
         report.figures[role] = _save(draw(result, aggregates), figures_dir, role, formats)
     _write_data(result, aggregates, folder / "data")
+    _write_diagnostics(report, folder, formats)
     for task in result.tasks:
         stem = file_stem(task)
         (task_file,) = _save(plots.task_figure(result, task), figures_dir, f"task-{stem}", TASK_FIGURE_FORMATS)
@@ -233,9 +258,27 @@ def _write_key(result: KeyResult, out: Path, options: ReportOptions, verificatio
         else:
             report.figures["pilot-tsne"] = _save(pilot_figure(pilot), figures_dir, "pilot-tsne", formats)
             table = overlap_table(pilot, result)
+            annotate(table, result, agreements, study)
             table.write(tables_dir, TABLE_FORMATS)
             report.tables.append(table)
     return report
+
+
+def _write_diagnostics(report: KeyReport, folder: Path, formats: Sequence[str]) -> None:
+    """One figure per method that reported diagnostics, and ``data/diagnostics.csv`` behind them."""
+    diagnostics = method_diagnostics(report.result)
+    if not diagnostics:
+        return
+    stems: set[str] = set()
+    for label, method in diagnostics.items():
+        stem, number = f"diagnostics-{file_stem(label)}", 1
+        while stem in stems:  # two labels may share a stem only through the hash's prefix: keep files apart
+            number += 1
+            stem = f"diagnostics-{file_stem(label)}-{number}"
+        stems.add(stem)
+        report.diagnostics[label] = _save(diagnostics_figure(method, report.result), folder / "figures", stem, formats)
+    (folder / "data").mkdir(parents=True, exist_ok=True)
+    (folder / "data" / "diagnostics.csv").write_text(diagnostics_csv(diagnostics), encoding="utf-8")
 
 
 def _save(figure: plots.Figure, folder: Path, stem: str, formats: Sequence[str]) -> list[str]:
@@ -325,6 +368,7 @@ def _write_excluded(dataset: Dataset, out: Path) -> None:
 def _markdown_report(dataset: Dataset, reports: list[KeyReport]) -> str:
     lines = ["# morphbench report", "",
              "Stores: " + ", ".join(f"`{escape_markdown(str(p.name))}`" for p in dataset.stores), ""]
+    lines += [f"- {escape_markdown(note)}" for note in dataset.notes] + ([""] if dataset.notes else [])
     if not reports:
         lines += ["No finished or stalled run to rank.", ""]
     for report in reports:
@@ -333,6 +377,11 @@ def _markdown_report(dataset: Dataset, reports: list[KeyReport]) -> str:
         for role, names in report.figures.items():
             png = next((n for n in names if n.endswith(".png")), names[0])
             lines += [f"![{role}]({report.folder}/{png})", ""]
+        if report.diagnostics:
+            lines += ["### Optimizer diagnostics", "", escape_markdown(DIAGNOSTICS_CAPTION), ""]
+            for label, names in report.diagnostics.items():
+                png = next((n for n in names if n.endswith(".png")), names[0])
+                lines += [f"![diagnostics of {escape_markdown(label)}]({report.folder}/{png})", ""]
         if report.pilot_note:
             lines += [f"Pilot analysis not drawn: {escape_markdown(report.pilot_note)}", ""]
         if report.statistics.critical_difference is None:

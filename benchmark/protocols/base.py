@@ -7,17 +7,17 @@ A protocol's result must depend only on (task, design, evaluation seed, paramete
 from __future__ import annotations
 
 from abc import ABC, abstractmethod
-from collections.abc import Callable, Mapping
+from collections.abc import Mapping
 from typing import Any, ClassVar
 
 import numpy as np
 
+from morphbench.core import Controller
 from morphbench.evaluation import Evaluation
 from morphbench.params import Param, resolve_params
+from morphbench.rollouts import KEEP_ACTIONS
 from morphbench.tasks.spec import EnvTask
 
-Controller = Callable[[np.ndarray, int], np.ndarray]
-"""A controller maps (observation, control step counted from 0) to the action array."""
 TIME_LIMIT_PARAMETER = "time_limit"
 TIME_LIMIT_BASE_S = 60.0
 TIME_LIMIT_PER_STEP_S = 0.005
@@ -41,6 +41,10 @@ class Protocol(ABC):
     name: ClassVar[str] = ""
     description: ClassVar[str] = ""
     parameters: ClassVar[Mapping[str, Param]] = {}
+    result_free: ClassVar[frozenset[str]] = frozenset({TIME_LIMIT_PARAMETER, KEEP_ACTIONS})
+    """Parameters that decide only what an evaluation keeps or how long it may take, never its
+    fitness: runs that differ only in them measure the same thing (the protocol-fidelity study's
+    agreement applies to both)."""
 
     def __init_subclass__(cls, **kwargs: Any) -> None:
         super().__init_subclass__(**kwargs)
