@@ -61,12 +61,11 @@ import numpy as np
 import torch
 from torch import nn
 
+from morphbench.core import ACTION_CENTRE, ACTION_HALF_RANGE, ACTION_HIGH, ACTION_LOW, Controller, run_episode
 from morphbench.evaluation import Evaluation
 from morphbench.params import Param, ParameterError
-from morphbench.protocols._gait import ACTION_CENTRE, ACTION_HALF_RANGE, ACTION_HIGH, ACTION_LOW
-from morphbench.protocols._rollout import run_episode
 from morphbench.protocols._vector import EpisodeEndVectorEnv
-from morphbench.protocols.base import Controller, Protocol
+from morphbench.protocols.base import Protocol
 from morphbench.tasks.spec import EnvTask
 from morphbench.threads import single_threaded_torch
 

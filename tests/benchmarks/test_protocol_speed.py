@@ -31,6 +31,7 @@ import numpy as np
 import pytest
 
 from morphbench.design import DesignSpace
+from morphbench.protocols.ars import ARSProtocol
 from morphbench.protocols.ppo import PPOProtocol
 from morphbench.protocols.sine import SineProtocol
 from morphbench.protocols.sine_es import SineESProtocol
@@ -58,6 +59,7 @@ def design() -> np.ndarray:
 PROTOCOLS = {
     "sine": SineProtocol,
     "sine-es": SineESProtocol,
+    "ars": ARSProtocol,
     "ppo": partial(PPOProtocol, steps=PPO_STEPS),
 }
 
