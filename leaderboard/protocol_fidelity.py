@@ -87,27 +87,21 @@ def _identity_params(params: Mapping[str, Any], result_free: Collection[str]) ->
 """Maps a run's (protocol, protocol parameters) to the study's label of it, or ``None`` to skip the run."""
 
 
-@dataclass(frozen=True)
-class Scores:
-    """What one protocol recorded for the designs of one task.
+@dataclass(frozen=True, kw_only=True)
+class StudyIdentity:
+    """What a study's scores of one protocol on one task were measured under.
 
     Attributes:
-        fitness: design digits -> fitness (valid, successful evaluations only).
-        seconds: mean worker CPU seconds per evaluation, or mean wall seconds when some
-            evaluation did not record its CPU time (stores of schema 2 and older).
-        cpu_measured: True when ``seconds`` is CPU time.
-        env_steps: mean environment steps per evaluation, or ``None`` when not recorded.
-        protocol_name: the protocol's registry name, as the runs recorded it.
+        protocol_name: the protocol's registry name (a :class:`ComparisonKey`'s ``protocol``).
         protocol_params: its parameters as canonical JSON, as the runs recorded them, without the
-            result-free ones.
+            result-free ones (a key's ``protocol_params`` once those are left out).
         task_version: the task version the runs recorded.
-        sim_version: the simulator version the runs recorded.
-        result_free: the parameters left out of ``protocol_params`` (sorted).
+        sim_version: the simulator version they recorded (a key's ``sim_version``).
+        result_free: the parameters left out of ``protocol_params`` (sorted; see :data:`ResultFree`).
+        cpu_measured: True when the cost figure (``seconds``) is CPU time, False when it is the wall
+            time of evaluations recorded without their CPU time (stores of schema 2 and older).
     """
 
-    fitness: dict[str, float]
-    seconds: float
-    env_steps: float | None
     protocol_name: str = ""
     protocol_params: str = "{}"
     task_version: str = UNKNOWN_VERSION
@@ -116,9 +110,25 @@ class Scores:
     cpu_measured: bool = False
 
 
-@dataclass(frozen=True)
-class Agreement:
-    """One protocol against the reference on one task (``None`` where it cannot be computed).
+@dataclass(frozen=True, kw_only=True)
+class Scores(StudyIdentity):
+    """What one protocol recorded for the designs of one task (and, inherited, what under).
+
+    Attributes:
+        fitness: design digits -> fitness (valid, successful evaluations only).
+        seconds: mean worker CPU seconds per evaluation (wall seconds unless ``cpu_measured``).
+        env_steps: mean environment steps per evaluation, or ``None`` when not recorded.
+    """
+
+    fitness: dict[str, float]
+    seconds: float
+    env_steps: float | None
+
+
+@dataclass(frozen=True, kw_only=True)
+class Agreement(StudyIdentity):
+    """One protocol against the reference on one task (``None`` where it cannot be computed), and
+    (inherited) what it was measured under.
 
     Attributes:
         task: the task.
@@ -130,14 +140,8 @@ class Agreement:
         top_overlap: share of the reference's top-k among the protocol's top-k (k = min(TOP_K, common)).
         spread_std: standard deviation of the protocol's fitness over its designs.
         spread_range: max minus min of that fitness.
-        seconds: mean CPU seconds per design (wall seconds where ``cpu_measured`` is False).
+        seconds: mean CPU seconds per design (wall seconds unless ``cpu_measured``).
         env_steps: mean environment steps per design.
-        protocol_name: the protocol's registry name (a :class:`ComparisonKey`'s ``protocol``).
-        protocol_params: its parameters as canonical JSON, without the result-free ones.
-        task_version: the task version the study's runs recorded.
-        sim_version: the simulator version they recorded (a key's ``sim_version``).
-        result_free: parameters a matching key may hold with any value (see :data:`ResultFree`).
-        cpu_measured: True when ``seconds`` is CPU time.
     """
 
     task: str
@@ -155,12 +159,6 @@ class Agreement:
     spread_range: float
     seconds: float
     env_steps: float | None
-    protocol_name: str = ""
-    protocol_params: str = "{}"
-    task_version: str = UNKNOWN_VERSION
-    sim_version: str = UNKNOWN_VERSION
-    result_free: tuple[str, ...] = ()
-    cpu_measured: bool = False
 
     def matches(self, key: ComparisonKey, task: str, task_version: str) -> bool:
         """True when this row measured the protocol, parameters and simulator of ``key`` on this
