@@ -31,7 +31,7 @@ from rich.table import Table
 
 from morphbench import __version__
 from morphbench.core import DEFAULT_SHAPE, parse_shape
-from morphbench.executors import WORKER_MEMORY_BYTES, ExecutorError, make_executor, worker_limit
+from morphbench.executors import WORKER_MEMORY_BYTES, ExecutorError, make_executor, parse_executor, worker_limit
 from morphbench.leaderboard.cli import register_commands as register_report_commands
 from morphbench.store_cli import register_commands as register_store_commands
 from morphbench.study_cli import register_commands as register_study_commands
@@ -192,6 +192,11 @@ def execute_specs(
     problem = writable_problem(store_path)
     if problem:
         _error(console, f"{command}: --store {store_path}: {problem}; choose a writable --store PATH")
+        return EXIT_USAGE
+    try:
+        parse_executor(executor_kind)
+    except ValueError as error:
+        _error(console, f"{command}: {error}")
         return EXIT_USAGE
     try:
         store = RunStore(store_path)

@@ -539,18 +539,29 @@ class RayExecutor(Executor):
             self._ray.shutdown()
 
 
+def parse_executor(kind: str) -> tuple[str, str]:
+    """``(name, address)`` of the CLI's ``--executor`` value: ``process``, ``inline``, ``ray`` or
+    ``ray:ADDRESS`` (the address is ``""`` unless given).
+
+    Raises:
+        ValueError: an unknown kind, naming the ones there are.
+    """
+    name, _, address = kind.partition(":")
+    if (name in ("process", "inline") and not address) or name == "ray":
+        return name, address
+    raise ValueError(f"unknown executor {kind!r}; use process, inline, ray or ray:ADDRESS")
+
+
 def make_executor(kind: str, workers: int | None = None) -> Executor:
-    """Executor from the CLI's ``--executor`` value: ``process``, ``inline``, ``ray`` or ``ray:ADDRESS``.
+    """Executor from the CLI's ``--executor`` value (see :func:`parse_executor`).
 
     Raises:
         ValueError: an unknown kind, or ``workers`` below 1.
         ExecutorError: a Ray cluster that cannot be reached or started.
     """
-    name, _, address = kind.partition(":")
-    if name == "process" and not address:
+    name, address = parse_executor(kind)
+    if name == "process":
         return ProcessExecutor(workers)
-    if name == "inline" and not address:
+    if name == "inline":
         return InlineExecutor()
-    if name == "ray":
-        return RayExecutor(address or None, workers)
-    raise ValueError(f"unknown executor {kind!r}; use process, inline, ray or ray:ADDRESS")
+    return RayExecutor(address or None, workers)

@@ -55,9 +55,7 @@ def test_bad_input_gets_a_clear_error_and_exit_code_2(tmp_path: Path) -> None:
     for args, message in cases.items():
         done = bench("run", *args, "--store", str(tmp_path / "s.sqlite"), cwd=tmp_path)
         assert done.returncode == 2 and message in " ".join(done.stderr.split()), (args, done.stderr)
-        if (tmp_path / "s.sqlite").exists():
-            with RunStore(tmp_path / "s.sqlite", readonly=True) as store:
-                assert store.runs() == [], f"{args} was refused before any run was recorded"
+        assert not (tmp_path / "s.sqlite").exists(), f"{args} was refused before the store was created"
     not_a_store = tmp_path / "notes.txt"
     not_a_store.write_text("hello " * 1000)
     done = bench("run", "--task", "Match-v0", "--optimizer", "ga", "--store", str(not_a_store), cwd=tmp_path)
