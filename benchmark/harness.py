@@ -49,9 +49,8 @@ from morphbench.design import DEFAULT_SHAPE, DesignSpace, InvalidDesignError
 from morphbench.evaluation import evaluation_seed
 from morphbench.executors import EvaluationJob, Executor, ExecutorError, JobOutcome
 from morphbench.params import ParameterError, resolve_params
-from morphbench.protocols.base import TIME_LIMIT_PARAMETER, Protocol
+from morphbench.protocols.base import Protocol
 from morphbench.registry import OPTIMIZERS, PROTOCOLS, TASKS, RegistryError
-from morphbench.rollouts import KEEP_ACTIONS
 from morphbench.store import (
     FINAL_STATUSES,
     LEASE_STALE_S,
@@ -269,14 +268,16 @@ def plan_runs(
 def _identity_params(protocol: Protocol) -> dict[str, Any]:
     """The protocol parameters recorded in a run's spec (and so in its id).
 
-    The time limit and ``keep_actions`` are left out at their defaults: they decide only whether
-    a slow evaluation is stopped and what an evaluation keeps, never a result, so leaving them
-    out keeps the ids of runs recorded before they existed. A value given explicitly is recorded
-    like any parameter.
+    The result-free parameters every protocol shares (:attr:`Protocol.result_free` of the base
+    class: the time limit and ``keep_actions``) are left out at their defaults: they decide only
+    whether a slow evaluation is stopped and what an evaluation keeps, never a result, so leaving
+    them out keeps the ids of runs recorded before they existed. A protocol's own result-free
+    parameters (ppo's ``keep_policy``) stay recorded, as they always were, so the ids of its
+    earlier runs hold. A value given explicitly is recorded like any parameter.
     """
     params = dict(protocol.params)
     declared = type(protocol).parameters
-    for name in (TIME_LIMIT_PARAMETER, KEEP_ACTIONS):
+    for name in Protocol.result_free:
         if name in params and params[name] == declared[name].default:
             del params[name]
     return params

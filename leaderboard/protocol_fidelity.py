@@ -35,7 +35,7 @@ import json
 import math
 import os
 from collections.abc import Callable, Collection, Mapping, Sequence
-from dataclasses import asdict, dataclass
+from dataclasses import asdict, dataclass, fields
 from pathlib import Path
 from typing import Any
 
@@ -298,9 +298,7 @@ def agreement(task: str, protocol: str, scores: Scores, reference: Scores | None
         kendall=tau, kendall_low=tau_ci[0], kendall_high=tau_ci[1],
         top_overlap=overlap, spread_std=float(np.std(values)), spread_range=float(np.ptp(values)),
         seconds=scores.seconds, env_steps=scores.env_steps,
-        protocol_name=scores.protocol_name, protocol_params=scores.protocol_params,
-        task_version=scores.task_version, sim_version=scores.sim_version,
-        result_free=scores.result_free, cpu_measured=scores.cpu_measured,
+        **{f.name: getattr(scores, f.name) for f in fields(StudyIdentity)},
     )
 
 
