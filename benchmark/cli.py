@@ -4,12 +4,13 @@
     bench run --task NAME [NAME ...] | all  --optimizer NAME [NAME ...]  [--budget 1000]
               [--seed S [S ...]] [--protocol NAME[:key=value,...]] [--param key=value]
               [--workers N] [--executor process | ray[:ADDRESS]] [--store PATH]
-    bench report --store PATH [PATH ...] --out DIR
-    bench leaderboard --store PATH [PATH ...] --out DIR
+    bench report --store PATH [PATH ...] --out DIR [--reference]
+    bench leaderboard --store PATH [PATH ...] --out DIR [--reference]
     bench show --task NAME --design DIGITS [--png FILE | --gif FILE]
     bench show --store PATH --run ID --rank K [--png FILE | --gif FILE]
-    bench verify --store PATH [PATH ...] [--sample N | --all]
+    bench verify --store PATH [PATH ...] | --reference [--sample N | --all]
     bench store upgrade PATH [PATH ...]
+    bench reference pack STORE | shape | headline
     bench study run|report|sample ...
 """
 
@@ -33,6 +34,7 @@ from morphbench import __version__
 from morphbench.core import DEFAULT_SHAPE, parse_shape
 from morphbench.executors import WORKER_MEMORY_BYTES, ExecutorError, make_executor, parse_executor, worker_limit
 from morphbench.leaderboard.cli import register_commands as register_report_commands
+from morphbench.reference_cli import register_commands as register_reference_commands
 from morphbench.store_cli import register_commands as register_store_commands
 from morphbench.study_cli import register_commands as register_study_commands
 from morphbench.show import register_commands as register_show_command
@@ -274,6 +276,7 @@ def build_parser() -> argparse.ArgumentParser:
     register_show_command(commands)
     register_verify_command(commands)
     register_store_commands(commands)
+    register_reference_commands(commands)
     register_study_commands(commands)
     return parser
 

@@ -1,7 +1,8 @@
 """``bench verify``: audit run stores and re-simulate a sample of their records.
 
-    bench verify --store PATH [PATH ...] [--sample N | --all] [--rtol R] [--seed S]
-                 [--workers N] [--executor process | inline | ray[:ADDRESS]] [--no-replay]
+    bench verify --store PATH [PATH ...] | --reference  [--sample N | --all] [--run ID [ID ...]]
+                 [--rtol R] [--seed S] [--workers N] [--executor process | inline | ray[:ADDRESS]]
+                 [--no-replay]
 
 Every evaluation is a pure function of (run seed, task, design) and the run's protocol, so a
 record can be checked by doing it again. For every run of every store this module checks
@@ -30,7 +31,9 @@ recorded provenance and this installation: task or simulator versions, package v
 source revision, the platform; with none of these it is a real mismatch. A run is ``verified``
 when nothing failed and every sampled record reproduced, ``failed`` when a record differs or a
 check found a problem, ``unverified`` when records could not be checked (task or protocol not
-installed). The exit status is 0 only when every run is verified. See docs/verify.md.
+installed). The exit status is 0 only when every run is verified. ``--reference`` verifies the
+reference shipped with morphbench (:mod:`morphbench.reference`) like any store, ``--run`` only
+the runs named. See docs/verify.md and docs/reference.md.
 """
 
 from __future__ import annotations
@@ -42,7 +45,7 @@ import itertools
 import json
 import math
 import sys
-from collections.abc import Iterator, Mapping, Sequence
+from collections.abc import Collection, Iterator, Mapping, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -64,6 +67,7 @@ from morphbench.harness import (
 )
 from morphbench.params import ParameterError
 from morphbench.protocols.base import Protocol
+from morphbench.reference import reference_store
 from morphbench.registry import OPTIMIZERS, PROTOCOLS, TASKS, RegistryError
 from morphbench.sim import SIM_VERSION
 from morphbench.store import EvaluationRecord, RunRecord, RunStore, StoreError, canonical_json
@@ -533,6 +537,7 @@ def verify_stores(
     rtol: float = 0.0,
     seed: int = DEFAULT_SEED,
     replay_optimizers: bool = True,
+    run_ids: Collection[str] | None = None,
 ) -> list[RunVerification]:
     """Check every run of every store (see the module docstring).
 
@@ -543,6 +548,7 @@ def verify_stores(
         rtol: relative tolerance of the fitness comparison (0: bit-identical).
         seed: seed of the sample.
         replay_optimizers: replay each run's optimizer against its records.
+        run_ids: check only these runs (``None``: every run).
 
     Raises:
         StoreError: a store cannot be read.
@@ -553,6 +559,8 @@ def verify_stores(
     for path in paths:
         with ReplayStore(path) as store:
             for run in store.runs():
+                if run_ids is not None and run.run_id not in run_ids:
+                    continue
                 verification = RunVerification(Path(path), run)
                 records = store.evaluations(run.run_id)
                 verification.problems += rule_problems(run, records)
@@ -646,7 +654,12 @@ def register_command(subparsers: Any) -> None:
         description="Check each run's records against the benchmark's rules, replay its optimizer against them "
                     "and evaluate a seeded sample of them again; exit 0 only when every run is verified.",
     )
-    verify.add_argument("--store", nargs="+", required=True, type=Path, metavar="PATH", help="run store files")
+    verify.add_argument("--store", nargs="+", default=[], type=Path, metavar="PATH",
+                        help="run store files (required unless --reference)")
+    verify.add_argument("--reference", action="store_true",
+                        help="verify the reference shipped with morphbench (with the stores given, if any)")
+    verify.add_argument("--run", nargs="+", default=None, metavar="ID",
+                        help="verify only these runs (run ids) of the stores")
     amount = verify.add_mutually_exclusive_group()
     amount.add_argument("--sample", type=int, default=DEFAULT_SAMPLE, metavar="N",
                         help=f"records re-evaluated per run, each task's best first (default {DEFAULT_SAMPLE})")
@@ -667,6 +680,15 @@ def verify_command(args: argparse.Namespace) -> int:
         return _usage(f"--sample must be >= 0, got {args.sample}")
     if not (args.rtol >= 0.0 and math.isfinite(args.rtol)):
         return _usage(f"--rtol must be a finite number >= 0, got {args.rtol}")
+    paths = list(args.store)
+    if args.reference:
+        try:
+            paths.append(reference_store()[0])
+        except StoreError as error:
+            return _usage(str(error))
+    if not paths:
+        return _usage("give the run stores to verify with --store PATH [PATH ...], or --reference for the reference "
+                      "shipped with morphbench")
     try:
         executor = make_executor(args.executor, args.workers)
     except (ValueError, ImportError) as error:
@@ -674,10 +696,14 @@ def verify_command(args: argparse.Namespace) -> int:
     try:
         with executor:
             verifications = verify_stores(
-                args.store, executor, None if args.all else args.sample, args.rtol, args.seed, not args.no_replay
+                paths, executor, None if args.all else args.sample, args.rtol, args.seed, not args.no_replay, args.run
             )
     except StoreError as error:
         return _usage(str(error))
+    if args.run is not None:
+        unknown = sorted(set(args.run) - {v.run.run_id for v in verifications})
+        if unknown:
+            return _usage(f"--run {' '.join(unknown)}: no such run in {', '.join(map(str, paths))}")
     for line in format_report(verifications):
         print(line)
     return EXIT_OK if all(v.status == VERIFIED for v in verifications) else EXIT_FAILED

@@ -28,6 +28,7 @@ from morphbench.leaderboard.defaults import (
 from morphbench.store import StoreError
 
 if TYPE_CHECKING:
+    from morphbench.leaderboard.loading import Dataset
     from morphbench.leaderboard.report import ReportOptions
 
 EXIT_OK = 0
@@ -56,7 +57,11 @@ def register_commands(subparsers: argparse._SubParsersAction) -> None:
 
 
 def _add_options(parser: argparse.ArgumentParser) -> None:
-    parser.add_argument("--store", nargs="+", required=True, type=Path, metavar="PATH", help="run store files")
+    parser.add_argument("--store", nargs="+", default=[], type=Path, metavar="PATH",
+                        help="run store files (required unless --reference)")
+    parser.add_argument("--reference", action="store_true",
+                        help="place the stores' runs into the reference shipped with morphbench, beside its runs of "
+                             "the same comparison key; without --store, the reference alone (docs/reference.md)")
     parser.add_argument("--out", required=True, type=Path, metavar="DIR", help="output folder (created)")
     parser.add_argument("--formats", nargs="+", default=list(FIGURE_FORMATS), choices=SUPPORTED_FIGURE_FORMATS,
                         metavar="FORMAT", help=f"paper figure formats, of {', '.join(SUPPORTED_FIGURE_FORMATS)} "
@@ -108,13 +113,31 @@ def _command(name: str, action: Callable[[argparse.Namespace], str]) -> Callable
     return run
 
 
-def _verification(args: argparse.Namespace) -> dict[str, str] | None:
-    """run id -> verified | unverified | failed when ``--verify N`` is given, else ``None``."""
+def _dataset(args: argparse.Namespace) -> Dataset:
+    """The stores' runs, placed into the shipped reference with ``--reference``."""
+    if args.reference:
+        from morphbench.leaderboard.reference_table import load_with_reference
+
+        return load_with_reference(args.store)
+    if not args.store:
+        raise ValueError("give the run stores to read with --store PATH [PATH ...] (or --reference for the "
+                         "reference shipped with morphbench)")
+    from morphbench.leaderboard.loading import load_stores
+
+    return load_stores(args.store)
+
+
+def _verification(args: argparse.Namespace, dataset: Dataset) -> dict[str, str] | None:
+    """run id -> verified | unverified | failed when ``--verify N`` is given, else ``None``.
+
+    The stores given are verified; with ``--reference`` alone, the reference (placed beside a
+    user's stores, it is verified on its own: ``bench verify --reference``).
+    """
     if args.verify is None:
         return None
     from morphbench.verify import verification_statuses
 
-    return verification_statuses(args.store, args.verify)
+    return verification_statuses(args.store or dataset.stores, args.verify)
 
 
 def _verification_line(verification: dict[str, str] | None) -> str:
@@ -126,24 +149,22 @@ def _verification_line(verification: dict[str, str] | None) -> str:
 
 
 def _report(args: argparse.Namespace) -> str:
-    from morphbench.leaderboard.loading import load_stores
     from morphbench.leaderboard.report import build_report
 
     options = _options(args)
-    dataset = load_stores(args.store)
-    verification = _verification(args)
+    dataset = _dataset(args)
+    verification = _verification(args, dataset)
     reports = build_report(dataset, args.out, options, verification)
     return (f"report of {len(dataset.runs)} runs in {len(reports)} comparison group(s) "
             f"written to {args.out / 'report.md'}{_verification_line(verification)}")
 
 
 def _leaderboard(args: argparse.Namespace) -> str:
-    from morphbench.leaderboard.loading import load_stores
     from morphbench.leaderboard.site import build_site
 
     options = _options(args)
-    dataset = load_stores(args.store)
-    verification = _verification(args)
+    dataset = _dataset(args)
+    verification = _verification(args, dataset)
     index = build_site(dataset, args.out, options, verification)
     return f"leaderboard of {len(dataset.runs)} runs written to {index}{_verification_line(verification)}"
 

@@ -120,6 +120,20 @@ class ComparisonKey:
         return self.design_shape[0] * self.design_shape[1]
 
 
+def comparison_key(record: RunRecord) -> ComparisonKey:
+    """The comparison key of a run's record (what :attr:`Run.key` is)."""
+    spec = record.spec
+    return ComparisonKey(spec.protocol, canonical_json(spec.protocol_params), spec.budget, spec.design_shape,
+                         record.provenance.sim_version or UNKNOWN_VERSION)
+
+
+def run_method(record: RunRecord, source: str = "") -> Method:
+    """The method of a run's record (what :attr:`Run.method` is)."""
+    spec = record.spec
+    shared = tuple(sorted(spec.tasks)) if len(spec.tasks) > 1 else ()
+    return Method(spec.optimizer, canonical_json(spec.optimizer_params), shared, source)
+
+
 def parameters_text(canonical: str) -> str:
     """Parameters (canonical JSON of an object) for captions: ``period 8, wavelength 1``; ``""`` for none."""
     params = json.loads(canonical)
@@ -146,11 +160,16 @@ class Method:
             tasks), or ``()`` for a run over one task. A multitask optimizer run on one task
             alone (the single-task ablation) is thus a different method from the same optimizer
             sharing six tasks, and the leaderboard shows what sharing buys.
+        source: where the runs come from when that is not the user's own stores: ``""`` for
+            the stores given, e.g. ``"reference 0.2.0"`` for the reference shipped with
+            morphbench (:mod:`morphbench.leaderboard.reference_table`). Tables label such a
+            method with it, so a reader sees which rows were not run by the user.
     """
 
     optimizer: str
     params: str
     shared_tasks: tuple[str, ...] = ()
+    source: str = ""
 
 
 @dataclass
@@ -217,6 +236,8 @@ class Run:
         diagnostics: task name (``None``: the whole run) -> diagnostic key -> its series; the
             numeric keys its optimizer reported (empty when it reported none).
         notes: what reading the run's diagnostics skipped, one sentence per kind of problem.
+        source: ``""`` for a run of the stores given, else where it comes from (its method's
+            :attr:`Method.source`).
     """
 
     record: RunRecord
@@ -224,6 +245,7 @@ class Run:
     tasks: dict[str, TaskEvaluations]
     diagnostics: dict[str | None, dict[str, DiagnosticSeries]] = field(default_factory=dict)
     notes: list[str] = field(default_factory=list)
+    source: str = ""
 
     @property
     def sim_version(self) -> str:
@@ -247,16 +269,12 @@ class Run:
     @property
     def key(self) -> ComparisonKey:
         """The run's comparison key."""
-        spec = self.record.spec
-        return ComparisonKey(spec.protocol, canonical_json(spec.protocol_params), spec.budget, spec.design_shape,
-                             self.sim_version)
+        return comparison_key(self.record)
 
     @property
     def method(self) -> Method:
-        """The optimizer, its parameters and the tasks it shared."""
-        spec = self.record.spec
-        shared = tuple(sorted(spec.tasks)) if len(spec.tasks) > 1 else ()
-        return Method(spec.optimizer, canonical_json(spec.optimizer_params), shared)
+        """The optimizer, its parameters, the tasks it shared and where the run comes from."""
+        return run_method(self.record, self.source)
 
     @property
     def n_evaluations(self) -> int:
@@ -281,11 +299,14 @@ class Dataset:
         stores: the files read, in order.
         runs: runs that enter the leaderboard (status in :data:`RANKED_STATUSES`), one per run id.
         excluded: runs read but not ranked (still running or failed), one per run id.
+        remarks: what whoever assembled the dataset wants every reader to know (e.g. which rows
+            come from the shipped reference), shown first among the :attr:`notes`.
     """
 
     stores: list[Path]
     runs: list[Run] = field(default_factory=list)
     excluded: list[ExcludedRun] = field(default_factory=list)
+    remarks: list[str] = field(default_factory=list)
 
     def keys(self) -> list[ComparisonKey]:
         """The comparison keys present, in a stable order."""
@@ -298,8 +319,8 @@ class Dataset:
 
     @property
     def notes(self) -> list[str]:
-        """What reading the ranked runs skipped (malformed diagnostics), one sentence each."""
-        return [note for run in self.runs for note in run.notes]
+        """The remarks, then what reading the ranked runs skipped (malformed diagnostics), one sentence each."""
+        return [*self.remarks, *(note for run in self.runs for note in run.notes)]
 
 
 def load_stores(paths: Sequence[str | os.PathLike[str]]) -> Dataset:
@@ -321,7 +342,7 @@ def load_stores(paths: Sequence[str | os.PathLike[str]]) -> Dataset:
     for path in paths:
         for run in read_store(path):
             known = merged.get(run.run_id)
-            merged[run.run_id] = run if known is None else _merge_copies(known, run)
+            merged[run.run_id] = run if known is None else merge_copies(known, run)
     dataset = Dataset(stores=[Path(p) for p in paths])
     for run in merged.values():
         if run.record.status in RANKED_STATUSES:
@@ -603,8 +624,8 @@ def _diagnostic_number(item: object) -> float | None:
 _STATUS_PREFERENCE = {status: rank for rank, status in enumerate(("running", "failed", "stalled", "finished"))}
 
 
-def _merge_copies(first: Run, second: Run) -> Run:
-    """One of two copies of a run, or :class:`MergeConflictError` when they disagree."""
+def merge_copies(first: Run, second: Run) -> Run:
+    """One of two copies of a run (the one holding the other), or :class:`MergeConflictError` when they disagree."""
     def conflict(detail: str) -> MergeConflictError:
         return MergeConflictError(
             f"run {first.run_id} ({first.record.spec.label()}) differs between {first.store} and {second.store}: {detail}"

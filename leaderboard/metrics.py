@@ -311,7 +311,8 @@ def method_labels(methods: Sequence[Method]) -> dict[Method, str]:
 
     A variant is told apart by its parameters when those differ, and by how many tasks it
     shared (``(6 tasks)``, ``(1 task)``) when that differs. A parameter of
-    :data:`LABELLED_PARAMETERS` is always named (``morphvae-h (selection rank)``). Labels are
+    :data:`LABELLED_PARAMETERS` is always named (``morphvae-h (selection rank)``). A method from
+    elsewhere than the stores given carries its source (``ga [reference 0.2.0]``). Labels are
     unique even when a (hostile) optimizer name looks like another's derived label: a repeated
     label gets `` #2``, `` #3``, ... in method order.
     """
@@ -332,6 +333,8 @@ def method_labels(methods: Sequence[Method]) -> dict[Method, str]:
         if len({m.shared_tasks for m in siblings}) > 1:
             count = len(method.shared_tasks) or 1
             label += f" ({count} task{'s' if count > 1 else ''})"
+        if method.source:
+            label += f" [{method.source}]"
         unique, number = label, 1
         while unique in taken:
             number += 1
@@ -418,8 +421,9 @@ def analyse_key(
     if any(run.key != key for run in runs):
         raise ValueError("analyse_key: runs of different comparison keys cannot be ranked together")
     views, columns = task_columns(runs)
-    ordered = sorted(
-        views, key=lambda r: (r.method.optimizer, r.method.params, r.method.shared_tasks, r.record.spec.seed, r.run_id)
+    ordered = sorted(  # the stores' own methods ("" source) first, then those from elsewhere
+        views, key=lambda r: (r.method.source, r.method.optimizer, r.method.params, r.method.shared_tasks,
+                              r.record.spec.seed, r.run_id)
     )
     labels = method_labels(list(dict.fromkeys(run.method for run in ordered)))
     metrics = {FINAL_BEST: True, MEDIAN_FITNESS: True}

@@ -1,0 +1,128 @@
+"""The `bench reference` command: pack, check and summarise the reference shipped with morphbench.
+
+    bench reference pack STORE [--out DIR] [--partial]
+    bench reference shape [--evaluations N]
+    bench reference headline [--out FILE] [--site URL]
+
+``pack`` checks a finished store (only finished runs, one comparison key per protocol, one
+version per task, complete tables unless ``--partial``), measures each key's shape and writes
+the compressed store and its manifest into the package's reference folder (or ``--out``): the
+files to commit. ``shape`` prints the shipped reference's shape, measured from its records, and
+exits 1 unless every key is complete with N evaluations per run and matches the manifest.
+``headline`` writes the README's headline table (Markdown). ``bench leaderboard --reference
+--out DIR`` builds the reference's site; see docs/reference.md.
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+from pathlib import Path
+from typing import Any
+
+from morphbench.reference import PACKAGE_FOLDER, REFERENCE_BUDGET, STORE_FILE, manifest_summary, pack_store, reference_store
+from morphbench.store import StoreError
+
+EXIT_OK, EXIT_MISMATCH, EXIT_REFUSED = 0, 1, 2
+SIZE_LIMIT_BYTES = 30_000_000
+"""The compressed reference should stay below this (it ships inside the package)."""
+DEFAULT_SITE = "docs/site/index.html"
+"""Where the headline links to the reference's site (built by ``bench leaderboard --reference --out docs/site``)."""
+
+
+def _refuse(command: str, message: str) -> int:
+    print(f"bench reference {command}: {message}", file=sys.stderr)
+    return EXIT_REFUSED
+
+
+def _pack(args: argparse.Namespace) -> int:
+    from morphbench.leaderboard.loading import load_stores
+    from morphbench.leaderboard.reference_table import key_shapes, shipping_problems
+
+    try:
+        dataset = load_stores([args.store])
+        problems = shipping_problems(dataset, args.partial)
+        if problems:
+            for problem in problems:
+                print(f"bench reference pack: {args.store}: {problem}", file=sys.stderr)
+            return EXIT_REFUSED
+        manifest = pack_store(args.store, args.out, key_shapes(dataset))
+        reference_store(args.out)  # unpacks what was written and checks its hash
+    except StoreError as error:
+        return _refuse("pack", str(error))
+    for line in manifest_summary(manifest):
+        print(line)
+    print(f"written: {args.out / STORE_FILE} and its manifest.json; commit both")
+    if manifest.packed_bytes > SIZE_LIMIT_BYTES:
+        print(f"bench reference pack: the reference is {manifest.packed_bytes / 1e6:.1f} MB, above the "
+              f"{SIZE_LIMIT_BYTES / 1e6:.0f} MB a package should carry", file=sys.stderr)
+    return EXIT_OK
+
+
+def _shape(args: argparse.Namespace) -> int:
+    from morphbench.leaderboard.reference_table import key_shapes, load_reference
+
+    try:
+        reference, manifest = load_reference(labelled=False)
+    except StoreError as error:
+        return _refuse("shape", str(error))
+    measured = key_shapes(reference)
+    for shape in measured:
+        print(shape.describe())
+    problems = [f"{shape.key}: {shape.evaluations} evaluations per run, expected {args.evaluations}"
+                for shape in measured if shape.evaluations != args.evaluations]
+    problems += [f"{shape.key}: the table is partial" for shape in measured if not shape.complete]
+    if measured != manifest.keys:
+        problems.append("the records' shape differs from the one the manifest recorded when packing")
+    for problem in problems:
+        print(f"bench reference shape: {problem}", file=sys.stderr)
+    return EXIT_MISMATCH if problems else EXIT_OK
+
+
+def _headline(args: argparse.Namespace) -> int:
+    from morphbench.leaderboard.reference_table import headline_markdown, load_reference
+
+    try:
+        reference, manifest = load_reference(labelled=False)
+    except StoreError as error:
+        return _refuse("headline", str(error))
+    text = headline_markdown(reference, manifest, args.site)
+    if args.out is None:
+        print(text)
+    else:
+        args.out.parent.mkdir(parents=True, exist_ok=True)
+        args.out.write_text(text, encoding="utf-8")
+        print(f"headline table written to {args.out}")
+    return EXIT_OK
+
+
+def _at_least_one(text: str) -> int:
+    value = int(text)
+    if value < 1:
+        raise argparse.ArgumentTypeError(f"must be at least 1, got {value}")
+    return value
+
+
+def register_commands(commands: Any) -> None:
+    """Add ``reference`` (with ``pack``, ``shape`` and ``headline``) to the `bench` subparsers ``commands``."""
+    reference = commands.add_parser("reference", help="pack, check and summarise the reference shipped with morphbench")
+    actions = reference.add_subparsers(dest="reference_command", required=True)
+    pack = actions.add_parser(
+        "pack", help="pack a finished store as the shipped reference",
+        description="Check a store (finished runs, one comparison key per protocol, one version per task, complete "
+                    "tables) and write it compressed, with its manifest, into the reference folder.")
+    pack.add_argument("store", type=Path, metavar="STORE", help="the run store to ship")
+    pack.add_argument("--out", type=Path, default=PACKAGE_FOLDER, metavar="DIR",
+                      help=f"the reference folder (default: the package's, {PACKAGE_FOLDER})")
+    pack.add_argument("--partial", action="store_true",
+                      help="ship tables that miss some method, task or seed, labelled partial in every output")
+    pack.set_defaults(func=_pack)
+    shape = actions.add_parser("shape", help="the reference's methods x tasks x seeds x evaluations, and its row counts")
+    shape.add_argument("--evaluations", type=_at_least_one, default=REFERENCE_BUDGET, metavar="N",
+                       help=f"evaluations per run and task every table must have (default {REFERENCE_BUDGET})")
+    shape.set_defaults(func=_shape)
+    headline = actions.add_parser("headline", help="the README's headline table (Markdown) from the reference")
+    headline.add_argument("--out", type=Path, default=None, metavar="FILE", help="write it here (default: print it)")
+    headline.add_argument("--site", default=DEFAULT_SITE, metavar="URL",
+                          help=f"the link to the reference's full site (default {DEFAULT_SITE})")
+    headline.set_defaults(func=_headline)
