@@ -44,7 +44,7 @@ from morphbench.store import StoreError
 
 KEY_FIELDS: dict[str, tuple[str, str]] = {
     "protocol": ("protocol", "run with --protocol {theirs}"),
-    "protocol_params": ("protocol parameters", "run with --protocol {protocol}:{theirs_params}"),
+    "protocol_params": ("protocol parameters", "run with --protocol {protocol_with_params}"),
     "budget": ("budget", "run with --budget {theirs}"),
     "design_shape": ("design shape", "run with --shape {theirs_shape}"),
     "sim_version": ("simulator version", "install the morphbench the reference was made with ({version})"),
@@ -162,8 +162,9 @@ def _fix(mine: ComparisonKey, theirs: ComparisonKey, manifest: Manifest) -> str:
         if getattr(mine, item.name) != getattr(theirs, item.name) and item.name in KEY_FIELDS:
             params = ",".join(f"{k}={v}" for k, v in json.loads(theirs.protocol_params).items())
             steps.append(KEY_FIELDS[item.name][1].format(
-                theirs=getattr(theirs, item.name), protocol=theirs.protocol, theirs_params=params,
-                theirs_shape=_shown(theirs.design_shape), version=manifest.version))
+                theirs=getattr(theirs, item.name), protocol_with_params=f"{theirs.protocol}:{params}" if params
+                else f"{theirs.protocol} (its defaults)", theirs_shape=_shown(theirs.design_shape),
+                version=manifest.version))
     return "; ".join(dict.fromkeys(steps))
 
 
