@@ -37,7 +37,7 @@ def _refuse(command: str, message: str) -> int:
 
 def _pack(args: argparse.Namespace) -> int:
     from morphbench.leaderboard.loading import load_stores
-    from morphbench.leaderboard.reference_table import key_shapes, shipping_problems
+    from morphbench.leaderboard.reference_table import dataset_counts, key_shapes, shipping_problems
 
     try:
         dataset = load_stores([args.store])
@@ -46,7 +46,7 @@ def _pack(args: argparse.Namespace) -> int:
             for problem in problems:
                 print(f"bench reference pack: {args.store}: {problem}", file=sys.stderr)
             return EXIT_REFUSED
-        manifest = pack_store(args.store, args.out, key_shapes(dataset))
+        manifest = pack_store(args.store, args.out, key_shapes(dataset_counts(dataset)))
         reference_store(args.out)  # unpacks what was written and checks its hash
     except StoreError as error:
         return _refuse("pack", str(error))
@@ -60,13 +60,13 @@ def _pack(args: argparse.Namespace) -> int:
 
 
 def _shape(args: argparse.Namespace) -> int:
-    from morphbench.leaderboard.reference_table import key_shapes, load_reference
+    from morphbench.leaderboard.reference_table import key_shapes, store_counts
 
     try:
-        reference, manifest = load_reference(labelled=False)
+        path, manifest = reference_store()
+        measured = key_shapes(store_counts(path))
     except StoreError as error:
         return _refuse("shape", str(error))
-    measured = key_shapes(reference)
     for shape in measured:
         print(shape.describe())
     problems = [f"{shape.key}: {shape.evaluations} evaluations per run, expected {args.evaluations}"

@@ -80,13 +80,14 @@ class MergeConflictError(StoreError):
     """Two stores hold the same run (same run id) with records that disagree."""
 
 
-@dataclass(frozen=True)
+@dataclass(frozen=True, order=True)
 class ComparisonKey:
     """What makes runs comparable: the same protocol with the same parameters, budget, design shape
     and simulator version.
 
     Runs with different keys are never ranked together. Task versions are told apart within a key:
-    a task recorded with two versions is two columns (see :func:`task_columns`).
+    a task recorded with two versions is two columns (see :func:`task_columns`). Keys sort by
+    their fields in this order.
 
     Attributes:
         protocol: protocol registry name (``"none"`` for tasks without one).
@@ -310,8 +311,7 @@ class Dataset:
 
     def keys(self) -> list[ComparisonKey]:
         """The comparison keys present, in a stable order."""
-        return sorted({run.key for run in self.runs},
-                      key=lambda k: (k.protocol, k.protocol_params, k.budget, k.design_shape, k.sim_version))
+        return sorted({run.key for run in self.runs})
 
     def runs_of(self, key: ComparisonKey) -> list[Run]:
         """The runs with this comparison key."""

@@ -25,22 +25,26 @@ parameters, budget, design shape, simulator version) and, within it, per task ve
 from __future__ import annotations
 
 import json
+from collections.abc import Mapping, Sequence
 from dataclasses import fields
 from pathlib import Path
 
 from morphbench.leaderboard.defaults import CONFIDENCE
 from morphbench.leaderboard.loading import (
+    RANKED_STATUSES,
     ComparisonKey,
     Dataset,
     MergeConflictError,
     Run,
+    comparison_key,
     load_stores,
     merge_copies,
+    run_method,
 )
 from morphbench.leaderboard.metrics import analyse, method_labels
 from morphbench.leaderboard.summaries import final_best_iqm_table
 from morphbench.reference import KeyShape, Manifest, reference_store
-from morphbench.store import StoreError
+from morphbench.store import RunRecord, RunStore, StoreError
 
 KEY_FIELDS: dict[str, tuple[str, str]] = {
     "protocol": ("protocol", "run with --protocol {theirs}"),
@@ -75,24 +79,37 @@ def load_reference(labelled: bool) -> tuple[Dataset, Manifest]:
     return dataset, manifest
 
 
-def key_shapes(dataset: Dataset) -> tuple[KeyShape, ...]:
-    """The shape and row counts of each comparison key of the dataset's ranked runs."""
+RunCounts = tuple[RunRecord, Mapping[str, int]]
+"""A ranked run's record and its recorded evaluations per task."""
+
+
+def dataset_counts(dataset: Dataset) -> list[RunCounts]:
+    """The ranked runs of a loaded dataset with their evaluations per task."""
+    return [(run.record, {task: len(evaluations) for task, evaluations in run.tasks.items()}) for run in dataset.runs]
+
+
+def store_counts(path: Path) -> list[RunCounts]:
+    """The ranked runs of the store at ``path`` with their evaluations per task, counted by SQLite
+    (without reading the records: fast on the full reference)."""
+    with RunStore(path, readonly=True) as store:
+        return [(record, store.count_evaluations(record.run_id)) for record in store.runs()
+                if record.status in RANKED_STATUSES]
+
+
+def key_shapes(runs: Sequence[RunCounts]) -> tuple[KeyShape, ...]:
+    """The shape and row counts of each comparison key of ranked runs, in key order."""
     shapes = []
-    for key in dataset.keys():
-        runs = dataset.runs_of(key)
-        labels = method_labels([run.method for run in runs])
-        tasks = sorted({task for run in runs for task in run.record.spec.tasks})
-        seeds = sorted({run.record.spec.seed for run in runs})
-        complete: set[tuple[str, str, int]] = set()
-        rows = 0
-        for run in runs:
-            for task, evaluations in run.tasks.items():
-                rows += len(evaluations)
-                if len(evaluations) == key.budget:
-                    complete.add((labels[run.method], task, run.record.spec.seed))
+    for key in sorted({comparison_key(record) for record, _ in runs}):
+        of_key = [(record, counts) for record, counts in runs if comparison_key(record) == key]
+        labels = method_labels([run_method(record) for record, _ in of_key])
+        tasks = sorted({task for record, _ in of_key for task in record.spec.tasks})
+        seeds = sorted({record.spec.seed for record, _ in of_key})
+        complete = {(labels[run_method(record)], task, record.spec.seed)
+                    for record, counts in of_key for task, n in counts.items() if n == key.budget}
         missing = tuple(f"{label} on {task} seed {seed}" for label in labels.values() for task in tasks
                         for seed in seeds if (label, task, seed) not in complete)
-        shapes.append(KeyShape(key.label(), tuple(labels.values()), tuple(tasks), tuple(seeds), key.budget, rows,
+        shapes.append(KeyShape(key.label(), tuple(labels.values()), tuple(tasks), tuple(seeds), key.budget,
+                               sum(sum(counts.values()) for _, counts in of_key),
                                len(labels) * len(tasks) * len(seeds) * key.budget, missing))
     return tuple(shapes)
 
@@ -124,7 +141,7 @@ def shipping_problems(dataset: Dataset, allow_partial: bool = False) -> list[str
     if not allow_partial:
         problems += [f"the table of {shape.key} is partial ({shape.describe().split(' (', 1)[1].rstrip(')')}): "
                      "finish it, or pack with --partial to ship it labelled partial"
-                     for shape in key_shapes(dataset) if not shape.complete]
+                     for shape in key_shapes(dataset_counts(dataset)) if not shape.complete]
     if not dataset.runs and not dataset.excluded:
         problems.append("the store holds no run")
     return problems

@@ -114,3 +114,15 @@ def test_every_command_reading_the_reference_says_when_none_ships(tmp_path: Path
                  ("report", "--reference", "--out", tmp_path / "r"), ("leaderboard", "--reference", "--out", tmp_path / "s")):
         err = refusal(capsys, *argv)
         assert "no reference ships with this install" in err and len(err.strip().splitlines()) == 1, argv
+
+
+def test_the_reference_files_install_with_the_package() -> None:
+    import fnmatch
+    import tomllib
+
+    root = Path(__file__).resolve().parents[2]
+    package_data = tomllib.loads((root / "pyproject.toml").read_text())["tool"]["setuptools"]["package-data"]
+    patterns = [*package_data.get("*", []), *package_data.get("morphbench.reference", [])]
+    assert (root / "benchmark" / "reference" / "__init__.py").is_file()  # a package: setup.py picks it up
+    for name in (STORE_FILE, MANIFEST_FILE):
+        assert any(fnmatch.fnmatch(name, pattern) for pattern in patterns), name
