@@ -216,10 +216,14 @@ def place_in_reference(mine: Dataset, reference: Dataset, manifest: Manifest) ->
         raise ReferenceMismatchError(
             f"{where} has no runs of your comparison key {key.label()}: against its {nearest.label()}, {differ}; "
             f"to compare, {_fix(key, nearest, manifest)}, or leave out --reference; the reference holds: {holds}")
+    alone = []
     for key in mine.keys():
         theirs = _task_versions(reference.runs_of(key))
         for task, versions in _task_versions(mine.runs_of(key)).items():
-            extra = versions - theirs.get(task, versions)
+            if task not in theirs:
+                alone.append(f"The reference has no runs of {task} under {key.label()}: its column holds your runs only.")
+                continue
+            extra = versions - theirs[task]
             if extra:
                 raise ReferenceMismatchError(
                     f"your runs recorded {task} version {', '.join(sorted(extra))}, {where} version "
@@ -244,7 +248,7 @@ def place_in_reference(mine: Dataset, reference: Dataset, manifest: Manifest) ->
     if repeated:
         remarks.append(f"{repeated} of your runs are the reference's own (same spec and records): shown once, as "
                        "reference rows.")
-    remarks += _partial_remarks(manifest, {key.label() for key in keys})
+    remarks += [*alone, *_partial_remarks(manifest, {key.label() for key in keys})]
     return Dataset(stores=[*mine.stores, *reference.stores], runs=[*own, *placed.values()], excluded=mine.excluded,
                    remarks=[*remarks, *mine.remarks])
 

@@ -23,15 +23,16 @@ def tiny_store(make_run, store_path):
     return store_path
 
 
-def test_options_and_defaults():
+def test_options_and_defaults(capsys):
     args = parse("report", "--store", "a.sqlite", "b.sqlite", "--out", "out", "--tsne", "ga", "bo", "cppn-neat")
     assert [str(p) for p in args.store] == ["a.sqlite", "b.sqlite"] and str(args.out) == "out"
     assert args.tsne == ["ga", "bo", "cppn-neat"] and args.formats == ["png", "svg"]
     assert args.fractions == [0.5, 0.75, 0.9] and args.top_percent == [10.0, 5.0] and args.alpha == 0.05
     assert callable(args.func)
     assert callable(parse("leaderboard", "--store", "a", "--out", "o").func)
-    with pytest.raises(SystemExit):
-        parse("report", "--out", "o")
+    without_stores = parse("report", "--out", "o")  # --store may be left out only for --reference
+    assert without_stores.func(without_stores) == EXIT_REFUSED
+    assert "give the run stores to read with --store PATH" in capsys.readouterr().err
 
 
 def test_report_writes_tables_and_figures(tiny_store, tmp_path, capsys):

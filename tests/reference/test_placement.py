@@ -130,3 +130,11 @@ def test_the_headline_table_is_the_iqm_of_final_best_per_method_and_task(tmp_pat
 def test_report_without_stores_or_reference_names_the_fix(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
     line = one_line_refusal(capsys, "report", "--out", tmp_path / "r")
     assert "give the run stores to read with --store PATH" in line and "--reference" in line
+
+
+def test_a_task_the_reference_lacks_is_a_column_of_the_users_runs_only(tmp_path: Path, reference: Path) -> None:
+    path = mine(tmp_path, tasks=("Walker-v0", "Carrier-v0"), seeds=(0,))
+    dataset = load_with_reference([path])
+    (result,) = analyse(dataset)
+    assert list(result.tasks["Carrier-v0"].methods) == ["hillclimber"]
+    assert any(note.startswith("The reference has no runs of Carrier-v0 under sine, budget 4") for note in dataset.notes)
