@@ -29,7 +29,6 @@ import hashlib
 import json
 import lzma
 import os
-import shutil
 import sqlite3
 import tempfile
 import time
@@ -300,8 +299,9 @@ def pack_store(source: Path, folder: Path, keys: tuple[KeyShape, ...]) -> Manife
             morphbench_versions=tuple(sorted({r.provenance.morphbench_version for r in runs})),
             git_revisions=tuple(sorted({r.provenance.git_revision for r in runs})),
             packed_at=time.strftime("%Y-%m-%dT%H:%M:%SZ", time.gmtime()), packed_from=source.name, keys=keys)
-        shutil.move(packed, folder / STORE_FILE)
-    (folder / MANIFEST_FILE).write_text(manifest.to_json(), encoding="utf-8")
+        (Path(scratch) / MANIFEST_FILE).write_text(manifest.to_json(), encoding="utf-8")
+        for name in (STORE_FILE, MANIFEST_FILE):
+            os.replace(Path(scratch) / name, folder / name)
     return manifest
 
 
