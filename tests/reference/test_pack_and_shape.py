@@ -4,13 +4,14 @@ from __future__ import annotations
 
 import json
 import lzma
+import shutil
 import sqlite3
 from collections.abc import Callable
 from pathlib import Path
 
 import pytest
 
-from morphbench.reference import MANIFEST_FILE, STORE_FILE, reference_store
+from morphbench.reference import MANIFEST_FILE, STORE_FILE, cache_folder, reference_store
 from morphbench.store import RunStore
 from tests.leaderboard.conftest import set_run_versions, write_run
 from tests.verify._stores import bench
@@ -126,3 +127,19 @@ def test_the_reference_files_install_with_the_package() -> None:
     assert (root / "benchmark" / "reference" / "__init__.py").is_file()  # a package: setup.py picks it up
     for name in (STORE_FILE, MANIFEST_FILE):
         assert any(fnmatch.fnmatch(name, pattern) for pattern in patterns), name
+
+
+def test_a_damaged_reference_is_refused_naming_the_fix(tmp_path: Path, pack: Callable[[Path], Path],
+                                                       capsys: pytest.CaptureFixture[str]) -> None:
+    store = tmp_path / "table.sqlite"
+    write_table(store)
+    folder = pack(store)
+    shutil.rmtree(cache_folder())  # not unpacked yet, as after an install
+    packed = (folder / STORE_FILE).read_bytes()
+    (folder / STORE_FILE).write_bytes(packed[:len(packed) // 2])
+    err = refusal(capsys, "reference", "shape")
+    assert "the reference is damaged: reinstall morphbench" in err and len(err.strip().splitlines()) == 1
+    manifest = json.loads((folder / MANIFEST_FILE).read_text())
+    (folder / STORE_FILE).write_bytes(packed)
+    (folder / MANIFEST_FILE).write_text(json.dumps(manifest | {"sha256": "0" * 64}))
+    assert "does not match the manifest's SHA-256" in refusal(capsys, "verify", "--reference")
