@@ -1,25 +1,35 @@
 """Executors: where evaluations run, behind one seam.
 
-An :class:`Executor` takes a batch of :class:`EvaluationJob` and yields ``(position, outcome)``
-pairs as evaluations finish, in any order. Every job is a pure function of its fields
+An :class:`Executor` is a stream: :meth:`~Executor.submit` queues an :class:`EvaluationJob` at
+any time and returns its ticket, :meth:`~Executor.collect` waits for finished jobs and returns
+``(ticket, outcome)`` pairs from whatever was submitted, in the order they finish, and
+:meth:`~Executor.cancel` drops jobs no longer wanted. So the harness can keep the generations of
+several runs in flight on one pool, and a worker takes the next queued job, whichever run it
+belongs to, the moment it is free. :meth:`~Executor.run` is the one-batch form (submit a list,
+yield ``(position, outcome)`` as each finishes). Every job is a pure function of its fields
 (:func:`run_job`), so the records do not depend on the executor, the worker count or the order.
 
-* :class:`InlineExecutor` runs jobs one after another in this process (tests, debugging); it
-  cannot stop an evaluation that exceeds its time limit.
+* :class:`InlineExecutor` runs one queued job per :meth:`~Executor.collect` in this process
+  (tests, debugging); it cannot stop an evaluation that exceeds its time limit.
 * :class:`ProcessExecutor` keeps ``workers`` single-threaded worker processes. A worker is a
   fresh ``python -c`` interpreter that imports morphbench only, never the caller's ``__main__``,
   so a script without an ``if __name__ == "__main__":`` guard, a script piped into ``python -``
-  and a notebook all work. A worker that dies mid-evaluation (segfault, ``os._exit``, OOM kill)
-  or cannot be sent its job is replaced and the job retried once, then reported failed with the
-  reason; an evaluation that exceeds its time limit is reported failed and its worker replaced;
-  a worker that cannot start at all raises :class:`ExecutorError` instead of being retried.
+  and a notebook all work. Jobs are sent to free workers as they are submitted and as earlier
+  ones finish (before :meth:`~Executor.collect` returns), so the pool stays busy while the caller
+  works on what it collected. A worker that dies mid-evaluation (segfault, ``os._exit``, OOM
+  kill) or cannot be sent its job is replaced and the job retried once, then reported failed
+  with the reason; an evaluation that exceeds its time limit is reported failed and its worker
+  replaced; a worker that cannot start at all raises :class:`ExecutorError` instead of being
+  retried.
 * :class:`RayExecutor` submits jobs as Ray tasks to a local cluster it starts, or to an existing
   cluster at an address; Ray retries a task whose worker died once, then it is reported failed.
-  It keeps at most one task per CPU in flight, so that a task's time limit counts from its start.
+  It keeps at most one task per CPU in flight (the rest wait in its queue), so that a task's
+  time limit counts from its start.
 """
 
 from __future__ import annotations
 
+import itertools
 import os
 import signal
 import socket
@@ -30,7 +40,7 @@ import time
 import traceback
 from abc import ABC, abstractmethod
 from collections import deque
-from collections.abc import Iterator, Sequence
+from collections.abc import Iterable, Iterator, Sequence
 from dataclasses import dataclass, field
 from functools import lru_cache
 from multiprocessing.connection import Connection, wait
@@ -189,13 +199,69 @@ def _checked_workers(workers: int | None) -> int:
 
 
 class Executor(ABC):
-    """Runs batches of evaluation jobs."""
+    """Runs evaluation jobs as a stream: submit any time, collect outcomes as they finish.
+
+    A job is queued by :meth:`submit` and starts as soon as the executor has a free worker;
+    :meth:`collect` returns finished jobs from every submission alike, so one executor serves
+    several callers' batches at once.
+    """
 
     workers: int
 
+    def __init__(self) -> None:
+        self._queue: deque[tuple[int, EvaluationJob]] = deque()
+        self._finished: list[tuple[int, JobOutcome]] = []
+        self._tickets = itertools.count()
+
+    def submit(self, job: EvaluationJob) -> int:
+        """Queue ``job`` and return its ticket, unique within this executor.
+
+        Raises:
+            ExecutorError: the executor cannot run evaluations at all (a worker cannot start).
+        """
+        ticket = next(self._tickets)
+        self._queue.append((ticket, job))
+        self._start_queued()
+        return ticket
+
+    def _start_queued(self) -> None:
+        """Hand queued jobs to free workers (an executor that evaluates only in :meth:`collect` does nothing)."""
+
     @abstractmethod
+    def collect(self, timeout: float | None = None) -> list[tuple[int, JobOutcome]]:
+        """Wait until a submitted job has finished and return every finished ``(ticket, outcome)``.
+
+        Args:
+            timeout: the most seconds to wait; ``None`` waits as long as it takes.
+
+        Returns:
+            The jobs finished since the last call, each once; ``[]`` when the timeout passed or
+            no job is submitted.
+        """
+
+    def cancel(self, tickets: Iterable[int]) -> None:
+        """Drop submitted jobs: queued ones never start, finished ones are not returned."""
+        dropped = set(tickets)
+        self._queue = deque(entry for entry in self._queue if entry[0] not in dropped)
+        self._finished = [entry for entry in self._finished if entry[0] not in dropped]
+
+    def _take_finished(self) -> list[tuple[int, JobOutcome]]:
+        finished, self._finished = self._finished, []
+        return finished
+
     def run(self, jobs: Sequence[EvaluationJob]) -> Iterator[tuple[int, JobOutcome]]:
-        """Yield ``(position in jobs, outcome)`` for every job, as each finishes."""
+        """Submit ``jobs`` and yield ``(position in jobs, outcome)`` for each, as it finishes.
+
+        Jobs still out when the caller stops iterating are cancelled.
+        """
+        positions = {self.submit(job): position for position, job in enumerate(jobs)}
+        try:
+            while positions:
+                for ticket, outcome in self.collect():
+                    if ticket in positions:
+                        yield positions.pop(ticket), outcome
+        finally:
+            self.cancel(list(positions))
 
     def close(self) -> None:
         """Release workers and connections."""
@@ -208,14 +274,16 @@ class Executor(ABC):
 
 
 class InlineExecutor(Executor):
-    """Runs jobs sequentially in the calling process (time limits are not enforced)."""
+    """Runs jobs one at a time in the calling process, one per :meth:`collect` (time limits are not enforced)."""
 
     workers = 1
 
-    def run(self, jobs: Sequence[EvaluationJob]) -> Iterator[tuple[int, JobOutcome]]:
-        """Evaluate each job in order."""
-        for position, job in enumerate(jobs):
-            yield position, run_job(job)
+    def collect(self, timeout: float | None = None) -> list[tuple[int, JobOutcome]]:
+        """Evaluate the oldest queued job and return it (``[]`` when none is queued)."""
+        if not self._queue:
+            return []
+        ticket, job = self._queue.popleft()
+        return [(ticket, run_job(job))]
 
 
 def _worker_environment() -> dict[str, str]:
@@ -324,9 +392,12 @@ class ProcessExecutor(Executor):
     """
 
     def __init__(self, workers: int | None = None, retries: int = RETRIES) -> None:
+        super().__init__()
         self.workers = _checked_workers(workers)
         self.retries = retries
         self._pool: list[_Worker] = []
+        self._deaths: dict[int, int] = {}
+        """Ticket -> how many workers died running it."""
 
     def _ensure_pool(self) -> None:
         """Start missing workers and wait until each one has said it is ready."""
@@ -346,74 +417,98 @@ class ProcessExecutor(Executor):
                 raise ExecutorError(f"a worker process could not start: {reason}; run `python -c 'import morphbench.executors'` to see why")
             worker.ready = True
 
-    def run(self, jobs: Sequence[EvaluationJob]) -> Iterator[tuple[int, JobOutcome]]:
-        """Dispatch jobs to idle workers; replace dead or timed-out workers (see the module doc)."""
-        queue: deque[tuple[int, EvaluationJob]] = deque(enumerate(jobs))
-        deaths: dict[int, int] = {}
-        try:
-            yield from self._dispatch(queue, deaths)
-        finally:
-            for worker in [w for w in self._pool if w.job is not None]:
-                self._pool.remove(worker)
-                worker.kill()
+    def _start_queued(self) -> None:
+        """Send queued jobs to idle workers, replacing any that died while idle."""
+        while self._queue:
+            self._ensure_pool()
+            idle = [worker for worker in self._pool if worker.job is None]
+            if not idle:
+                return
+            for worker in idle:
+                if not self._queue:
+                    return
+                worker.job, worker.started = self._queue.popleft(), None
+                try:
+                    worker.connection.send(worker.job[1])
+                except OSError:
+                    self._fail_worker(worker)
 
-    def _fail_worker(self, worker: _Worker, deaths: dict[int, int], queue: deque[tuple[int, EvaluationJob]]) -> JobOutcome | None:
-        """Replace a dead worker; requeue its job, or return the job's failure once retries are spent."""
+    def _fail_worker(self, worker: _Worker) -> None:
+        """Replace a dead worker; requeue its job first in line, or finish it failed once retries are spent."""
         assert worker.job is not None
-        position, job = worker.job
+        ticket, job = worker.job
         reason = worker.death_reason()
         self._pool.remove(worker)
         worker.kill()
-        deaths[position] = deaths.get(position, 0) + 1
-        if deaths[position] <= self.retries:
-            queue.appendleft((position, job))
-            return None
-        return JobOutcome(None, error=f"{reason} (tried {deaths[position]} times)")
+        self._deaths[ticket] = self._deaths.get(ticket, 0) + 1
+        if self._deaths[ticket] <= self.retries:
+            self._queue.appendleft((ticket, job))
+            return
+        self._finish(ticket, JobOutcome(None, error=f"{reason} (tried {self._deaths[ticket]} times)"))
 
-    def _dispatch(self, queue: deque[tuple[int, EvaluationJob]], deaths: dict[int, int]) -> Iterator[tuple[int, JobOutcome]]:
-        while queue or any(w.job is not None for w in self._pool):
-            self._ensure_pool()
-            for worker in list(self._pool):
-                if worker.job is None and queue:
-                    worker.job, worker.started = queue.popleft(), None
-                    try:
-                        worker.connection.send(worker.job[1])
-                    except OSError:
-                        failure = self._fail_worker(worker, deaths, queue)
-                        if failure is not None:
-                            yield worker.job[0], failure
-            busy = [w for w in self._pool if w.job is not None]
+    def _finish(self, ticket: int, outcome: JobOutcome) -> None:
+        self._deaths.pop(ticket, None)
+        self._finished.append((ticket, outcome))
+
+    def collect(self, timeout: float | None = None) -> list[tuple[int, JobOutcome]]:
+        """Wait for workers' outcomes; replace dead or timed-out workers (see the module doc).
+
+        Before returning, the workers that finished are given the next queued jobs.
+        """
+        until = None if timeout is None else time.monotonic() + timeout
+        while True:
+            self._start_queued()
+            if self._finished:
+                return self._take_finished()
+            busy = [worker for worker in self._pool if worker.job is not None]
             if not busy:
-                continue
+                return []
             deadlines = [w.started + w.job[1].time_limit for w in busy
                          if w.job is not None and w.started is not None and w.job[1].time_limit > 0]
-            timeout = max(0.0, min(deadlines) - time.monotonic()) if deadlines else None
-            ready = set(wait([w.connection for w in busy], timeout))
+            if until is not None:
+                deadlines.append(until)
+            wait_s = max(0.0, min(deadlines) - time.monotonic()) if deadlines else None
+            ready = set(wait([worker.connection for worker in busy], wait_s))
             now = time.monotonic()
             for worker in busy:
                 assert worker.job is not None
-                position, job = worker.job
+                ticket, job = worker.job
                 if worker.connection not in ready:
                     if worker.started is not None and job.time_limit > 0 and now - worker.started >= job.time_limit:
                         self._pool.remove(worker)
                         worker.kill()
-                        yield position, timed_out(job, now - worker.started)
+                        self._finish(ticket, timed_out(job, now - worker.started))
                     continue
                 try:
-                    outcome = worker.connection.recv()
+                    message = worker.connection.recv()
                 except (EOFError, OSError):
-                    failure = self._fail_worker(worker, deaths, queue)
-                    if failure is not None:
-                        yield position, failure
+                    self._fail_worker(worker)
                     continue
-                if outcome == STARTED:
+                if message == STARTED:
                     worker.started = now
                     continue
                 worker.job = None
-                yield position, outcome
+                self._finish(ticket, message)
+            if self._finished:
+                self._start_queued()
+                return self._take_finished()
+            if until is not None and time.monotonic() >= until:
+                return []
+
+    def cancel(self, tickets: Iterable[int]) -> None:
+        """Drop jobs; a worker running one of them is killed (and replaced when needed)."""
+        dropped = set(tickets)
+        super().cancel(dropped)
+        for worker in [w for w in self._pool if w.job is not None and w.job[0] in dropped]:
+            self._pool.remove(worker)
+            worker.kill()
+        for ticket in dropped:
+            self._deaths.pop(ticket, None)
 
     def close(self) -> None:
-        """Stop every worker."""
+        """Stop every worker and forget every queued job."""
+        self._queue.clear()
+        self._finished.clear()
         for worker in self._pool:
             worker.stop()
         self._pool = []
@@ -468,6 +563,7 @@ class RayExecutor(Executor):
     """
 
     def __init__(self, address: str | None = None, workers: int | None = None, retries: int = RETRIES) -> None:
+        super().__init__()
         cpus = _checked_workers(workers)
         if address:
             problem = _ray_unreachable(address)
@@ -499,42 +595,67 @@ class RayExecutor(Executor):
                 ) from error
         self.workers = int(ray.cluster_resources().get("CPU", 1))
         self._remote = ray.remote(num_cpus=1, max_retries=retries)(_ray_run_job)
+        self._running: dict[Any, tuple[int, EvaluationJob, float]] = {}
+        """Ray task reference -> (ticket, job, when it was submitted)."""
 
-    def run(self, jobs: Sequence[EvaluationJob]) -> Iterator[tuple[int, JobOutcome]]:
-        """Submit jobs (one per CPU in flight) and yield outcomes as Ray reports them.
+    def _start_queued(self) -> None:
+        """Submit queued jobs as Ray tasks while fewer than one per CPU are in flight."""
+        while self._queue and len(self._running) < self.workers:
+            ticket, job = self._queue.popleft()
+            self._running[self._remote.remote(job)] = (ticket, job, time.monotonic())
+
+    def collect(self, timeout: float | None = None) -> list[tuple[int, JobOutcome]]:
+        """Wait for Ray tasks to finish and return their outcomes.
 
         A task still running at its job's time limit is cancelled (its worker killed) and
         reported failed.
         """
-        waiting = deque(enumerate(jobs))
-        pending: dict[Any, tuple[int, EvaluationJob, float]] = {}
-        try:
-            while waiting or pending:
-                while waiting and len(pending) < self.workers:
-                    position, job = waiting.popleft()
-                    pending[self._remote.remote(job)] = (position, job, time.monotonic())
-                deadlines = [started + job.time_limit for _, job, started in pending.values() if job.time_limit > 0]
-                timeout = max(0.0, min(deadlines) - time.monotonic()) if deadlines else None
-                done, _ = self._ray.wait(list(pending), num_returns=1, timeout=timeout)
-                for reference in done:
-                    position, _, _ = pending.pop(reference)
-                    try:
-                        outcome = self._ray.get(reference)
-                    except self._ray.exceptions.RayError as error:
-                        outcome = JobOutcome(None, error=f"ray task failed: {_first_line(error)}")
-                    yield position, outcome
-                now = time.monotonic()
-                for reference, (position, job, started) in list(pending.items()):
-                    if job.time_limit > 0 and now - started >= job.time_limit:
-                        self._ray.cancel(reference, force=True)
-                        del pending[reference]
-                        yield position, timed_out(job, now - started)
-        finally:
-            for reference in pending:
+        until = None if timeout is None else time.monotonic() + timeout
+        while True:
+            self._start_queued()
+            if self._finished:
+                return self._take_finished()
+            if not self._running:
+                return []
+            deadlines = [started + job.time_limit for _, job, started in self._running.values() if job.time_limit > 0]
+            if until is not None:
+                deadlines.append(until)
+            wait_s = max(0.0, min(deadlines) - time.monotonic()) if deadlines else None
+            done, _ = self._ray.wait(list(self._running), num_returns=1, timeout=wait_s)
+            if done:  # take every task finished by now, not only the first
+                done, _ = self._ray.wait(list(self._running), num_returns=len(self._running), timeout=0)
+            for reference in done:
+                ticket, _, _ = self._running.pop(reference)
+                try:
+                    outcome = self._ray.get(reference)
+                except self._ray.exceptions.RayError as error:
+                    outcome = JobOutcome(None, error=f"ray task failed: {_first_line(error)}")
+                self._finished.append((ticket, outcome))
+            now = time.monotonic()
+            for reference, (ticket, job, started) in list(self._running.items()):
+                if job.time_limit > 0 and now - started >= job.time_limit:
+                    self._ray.cancel(reference, force=True)
+                    del self._running[reference]
+                    self._finished.append((ticket, timed_out(job, now - started)))
+            if self._finished:
+                self._start_queued()
+                return self._take_finished()
+            if until is not None and time.monotonic() >= until:
+                return []
+
+    def cancel(self, tickets: Iterable[int]) -> None:
+        """Drop jobs; a Ray task running one of them is cancelled (its worker killed)."""
+        dropped = set(tickets)
+        super().cancel(dropped)
+        for reference, (ticket, _, _) in list(self._running.items()):
+            if ticket in dropped:
                 self._ray.cancel(reference, force=True)
+                del self._running[reference]
 
     def close(self) -> None:
-        """Shut down the local cluster this executor started (or disconnect from a joined one)."""
+        """Cancel what is in flight, then shut down the local cluster this executor started (or disconnect from a joined one)."""
+        self.cancel([ticket for ticket, _, _ in self._running.values()])
+        self._queue.clear()
         if self._started:
             self._ray.shutdown()
 

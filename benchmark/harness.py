@@ -36,7 +36,7 @@ import threading
 import time
 import traceback
 import uuid
-from collections.abc import Iterable, Mapping, Sequence
+from collections.abc import Callable, Iterable, Iterator, Mapping, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, Protocol as TypingProtocol
@@ -96,6 +96,7 @@ class RunSummary:
         seconds: wall time of this invocation.
         resumed: True when records existed before this invocation.
         already_ended: True when the run had ended before this invocation (nothing was run).
+        cpu_seconds: CPU time of the evaluations run in this invocation.
     """
 
     spec: RunSpec
@@ -111,6 +112,7 @@ class RunSummary:
     seconds: float = 0.0
     resumed: bool = False
     already_ended: bool = False
+    cpu_seconds: float = 0.0
 
 
 class Reporter(TypingProtocol):
@@ -395,16 +397,35 @@ def evaluation_job(
     )
 
 
-class _Run:
-    """One run's ask/tell loop against the store and an executor."""
+@dataclass
+class _Asked:
+    """A generation between its ask and its tell: what is answered so far and what is still out."""
 
-    def __init__(self, spec: RunSpec, store: RunStore, executor: Executor, reporter: Reporter, stall_limit: int, owner: str):
+    candidates: list[Candidate]
+    results: list[Result | None]
+    first_position: dict[tuple[str, str], int]
+    """(task, digits) -> the position whose result answers every candidate of that design."""
+    placeholders: list[EvaluationRecord]
+    """The record each job completes, by job position."""
+    charged: int
+    """(task, design) pairs this generation charged."""
+    outstanding: int
+
+
+class _Run:
+    """One run's ask/tell loop against the store, in steps a scheduler drives.
+
+    :meth:`start` builds the optimizer; :meth:`ask` asks, answers and charges one generation and
+    returns the evaluations it needs; :meth:`receive` records each as it arrives; once none is
+    out, :meth:`tell` tells the generation (and says whether the run stalled); :meth:`spent`
+    says whether the budget is spent, and :meth:`conclude` ends a spent run.
+    """
+
+    def __init__(self, spec: RunSpec, store: RunStore, reporter: Reporter, stall_limit: int):
         self.spec = spec
         self.store = store
-        self.executor = executor
         self.reporter = reporter
         self.stall_limit = stall_limit
-        self.owner = owner
         self.run_id = spec.run_id
         self.space = DesignSpace(spec.design_shape)
         self.tasks = {name: TASKS.get(name) for name in spec.tasks}
@@ -420,12 +441,19 @@ class _Run:
         self.rejected = 0
         self.generation = 0
         self.job_protocol_params = tuple(sorted(job_protocol_params(spec).items()))
+        self.cpu_seconds = 0.0
+        """CPU time of the evaluations this run received in this invocation."""
+        self.began = time.perf_counter()
+        self.optimizer: Optimizer | None = None
+        self.service: SurrogateRollouts | None = None
+        self.stalled_for = 0
+        self.asked: _Asked | None = None
 
     def summary(self, status: str, reason: str | None, seconds: float) -> RunSummary:
         return RunSummary(
             spec=self.spec, run_id=self.run_id, status=status, reason=reason, evaluations=dict(self.charged),
             best=dict(self.best), invalid=self.invalid, failed=self.failed, rejected=self.rejected,
-            generations=self.generation, seconds=seconds, resumed=self.resumed,
+            generations=self.generation, seconds=seconds, resumed=self.resumed, cpu_seconds=self.cpu_seconds,
         )
 
     def _note(self, record: EvaluationRecord) -> None:
@@ -488,26 +516,45 @@ class _Run:
         self._note(record)
         self.reporter.progress(self.run_id, len(self.records), self._overall_best())
 
-    def _generation(self, optimizer: Optimizer) -> int:
-        """Run one ask/tell round; return how many (task, design) it charged."""
-        candidates = self._ask(optimizer)
-        results: list[Result | None] = [None] * len(candidates)
-        first_position: dict[tuple[str, str], int] = {}
-        jobs: list[tuple[EvaluationRecord, EvaluationJob]] = []
-        charged_now = 0
+    def start(self) -> None:
+        """Build the run's optimizer (and its surrogate rollouts, when it uses them)."""
+        self.began = time.perf_counter()
+        optimizer_class = OPTIMIZERS.get(self.spec.optimizer)
+        try:
+            self.optimizer = optimizer_class(self.space, list(self.spec.tasks), self.spec.seed, **self.spec.optimizer_params)
+        except Exception:
+            raise RunFailed(f"{self.spec.optimizer} could not be constructed:\n{traceback.format_exc()}")
+        self.service = bind_rollouts(self.optimizer, self.spec.seed, self.space, self.tasks)
+
+    def spent(self) -> bool:
+        """True when every task's budget is spent."""
+        return min(self.charged.values()) >= self.spec.budget
+
+    @property
+    def waiting(self) -> bool:
+        """True while evaluations of the asked generation are out."""
+        return self.asked is not None and self.asked.outstanding > 0
+
+    def ask(self) -> list[EvaluationJob]:
+        """Ask one generation, answer what the records and the rules answer, charge the new
+        designs; return the evaluations still needed, by job position (see the module doc)."""
+        assert self.optimizer is not None and self.asked is None
+        candidates = self._ask(self.optimizer)
+        asked = _Asked(candidates, [None] * len(candidates), {}, [], 0, 0)
+        jobs: list[EvaluationJob] = []
         for position, candidate in enumerate(candidates):
             task = self.tasks[candidate.task]
             try:
                 digits = self.space.encode(candidate.design)
             except InvalidDesignError as error:
-                results[position] = self._rejected(candidate, task, f"unreadable design: {error}")
+                asked.results[position] = self._rejected(candidate, task, f"unreadable design: {error}")
                 continue
             key = (candidate.task, digits)
-            if key in first_position:
+            if key in asked.first_position:
                 continue
             recorded = self.records.get(key)
             if recorded is not None and recorded.generation < self.generation:
-                results[position] = self._result(recorded, cached=True)
+                asked.results[position] = self._result(recorded, cached=True)
                 continue
             if recorded is not None and recorded.generation > self.generation:
                 raise RunFailed(
@@ -516,12 +563,12 @@ class _Run:
                     f"{self.spec.optimizer} is not deterministic given its seed and results"
                 )
             if self.charged[candidate.task] >= self.spec.budget:
-                results[position] = self._rejected(candidate, task, "the task's budget is spent")
+                asked.results[position] = self._rejected(candidate, task, "the task's budget is spent")
                 continue
             index = self.charged[candidate.task]
             self.charged[candidate.task] += 1
-            charged_now += 1
-            first_position[key] = position
+            asked.charged += 1
+            asked.first_position[key] = position
             if recorded is not None:
                 if recorded.index != index:
                     raise RunFailed(
@@ -530,7 +577,7 @@ class _Run:
                         "deterministic given its seed and results"
                     )
                 self._note(recorded)
-                results[position] = self._result(recorded, cached=False)
+                asked.results[position] = self._result(recorded, cached=False)
                 continue
             design = self.space.decode(digits)
             problem = self.space.validate(design) or task.check(design)
@@ -540,25 +587,59 @@ class _Run:
                     info={"reason": problem},
                 )
                 self._record(record)
-                results[position] = self._result(record, cached=False, artifacts={})
+                asked.results[position] = self._result(record, cached=False, artifacts={})
                 continue
-            placeholder = EvaluationRecord(self.run_id, candidate.task, index, self.generation, digits, 0.0, True, 0.0)
-            jobs.append((placeholder, self._job(candidate.task, digits)))
-        for job_position, outcome in self.executor.run([job for _, job in jobs]):
-            record = self._complete(jobs[job_position][0], outcome)
-            kept = outcome.artifacts if outcome.error is None else {}
-            self._record(record, kept)
-            results[first_position[(record.task, record.design)]] = self._result(record, cached=False, artifacts=kept)
-        for position, candidate in enumerate(candidates):
-            if results[position] is None:
+            asked.placeholders.append(EvaluationRecord(self.run_id, candidate.task, index, self.generation, digits, 0.0, True, 0.0))
+            jobs.append(self._job(candidate.task, digits))
+        asked.outstanding = len(jobs)
+        self.asked = asked
+        return jobs
+
+    def receive(self, position: int, outcome: JobOutcome) -> None:
+        """Record the outcome of the asked generation's job at ``position``."""
+        assert self.asked is not None
+        self.cpu_seconds += outcome.cpu_seconds or 0.0
+        record = self._complete(self.asked.placeholders[position], outcome)
+        kept = outcome.artifacts if outcome.error is None else {}
+        self._record(record, kept)
+        self.asked.results[self.asked.first_position[(record.task, record.design)]] = self._result(record, cached=False, artifacts=kept)
+        self.asked.outstanding -= 1
+
+    def tell(self) -> tuple[str, str] | None:
+        """Tell the asked generation, all of it answered; return ``("stalled", reason)`` when the
+        run has now gone :attr:`stall_limit` generations without charging anything, else ``None``."""
+        assert self.optimizer is not None and self.asked is not None and not self.waiting
+        asked, self.asked = self.asked, None
+        for position, candidate in enumerate(asked.candidates):
+            if asked.results[position] is None:
                 digits = self.space.encode(candidate.design)
-                results[position] = self._result(self.records[(candidate.task, digits)], cached=True)
+                asked.results[position] = self._result(self.records[(candidate.task, digits)], cached=True)
         try:
-            optimizer.tell(list(results))  # type: ignore[arg-type]
+            self.optimizer.tell(list(asked.results))  # type: ignore[arg-type]
         except Exception:
             raise RunFailed(f"{self.spec.optimizer}.tell() raised in generation {self.generation}:\n{traceback.format_exc()}")
-        self._store_reports(optimizer)
-        return charged_now
+        self._store_reports(self.optimizer)
+        if self.service is not None:
+            self._store_rollouts(self.service)
+        self.generation += 1
+        self.stalled_for = 0 if asked.charged else self.stalled_for + 1
+        if self.stalled_for >= self.stall_limit:
+            return "stalled", (
+                f"{self.spec.optimizer} proposed nothing new for {self.stalled_for} consecutive generations "
+                f"(stall limit {self.stall_limit}); stopped at {sum(self.charged.values())} evaluations"
+            )
+        return None
+
+    def conclude(self) -> tuple[str, None]:
+        """End a run whose budget is spent: ``("finished", None)``.
+
+        Raises:
+            RunFailed: recorded evaluations were never asked again (a diverged replay).
+        """
+        unreplayed = len(self.records) - sum(self.charged.values())
+        if unreplayed > 0:
+            raise RunFailed(f"replay diverged: {unreplayed} recorded evaluations were never asked again")
+        return "finished", None
 
     def _store_reports(self, optimizer: Optimizer) -> None:
         """Keep what the optimizer reported through ``record`` during this generation."""
@@ -582,30 +663,103 @@ class _Run:
         placeholder.cpu_seconds = outcome.cpu_seconds
         return placeholder
 
-    def execute(self) -> tuple[str, str | None]:
-        """Run generations until the budget is spent or the run stalls; return (status, reason)."""
-        optimizer_class = OPTIMIZERS.get(self.spec.optimizer)
+class _Scheduler:
+    """Drives the ask/tell loops of several runs over one executor, generations of all in flight.
+
+    Every open run either has evaluations out on the executor or is being told and asked again:
+    as soon as the last evaluation of a run's generation arrives, the run is told, asked its next
+    generation and its new jobs are queued behind the others, so a worker never waits for one
+    run's tail while another run has work. A new run is opened from ``runs`` when
+    ``concurrent_runs`` is given and fewer runs are open, or else when fewer evaluations are out
+    than the executor has workers (a worker would idle): so open runs never outnumber the workers,
+    and with generations of g designs about ``workers / g + 1`` are open.
+
+    Args:
+        executor: where evaluations run.
+        concurrent_runs: how many runs to keep open; ``None`` chooses as above.
+        ended: called with each run and its final ``(status, reason)`` when it ends.
+    """
+
+    def __init__(self, executor: Executor, concurrent_runs: int | None, ended: Callable[[_Run, str, str | None], None]):
+        self.executor = executor
+        self.concurrent_runs = concurrent_runs
+        self.ended = ended
+        self.open: list[_Run] = []
+        self.tickets: dict[int, tuple[_Run, int]] = {}
+        """Executor ticket -> (run, job position in its generation)."""
+
+    def _wants_run(self) -> bool:
+        if self.concurrent_runs is not None:
+            return len(self.open) < self.concurrent_runs
+        return len(self.tickets) < self.executor.workers
+
+    def drive(self, runs: Iterator[_Run]) -> None:
+        """Open runs from ``runs`` as capacity frees and drive each to its end.
+
+        Raises:
+            KeyboardInterrupt, ExecutorError: evaluations still out are cancelled first; the
+                open runs are left as they are (their records kept).
+        """
+        remaining = True
         try:
-            optimizer = optimizer_class(self.space, list(self.spec.tasks), self.spec.seed, **self.spec.optimizer_params)
+            while True:
+                while remaining and self._wants_run():
+                    run = next(runs, None)
+                    if run is None:
+                        remaining = False
+                    else:
+                        self.open.append(run)
+                        self._step(run, run.start)
+                if not self.tickets:
+                    if not remaining:
+                        return
+                    continue
+                for ticket, outcome in self.executor.collect():
+                    entry = self.tickets.pop(ticket, None)
+                    if entry is not None:
+                        run, position = entry
+                        self._step(run, functools.partial(run.receive, position, outcome))
+        finally:
+            if self.tickets:
+                self.executor.cancel(list(self.tickets))
+                self.tickets.clear()
+
+    def _step(self, run: _Run, action: Callable[[], None]) -> None:
+        """Do ``action`` for ``run``, then advance it if nothing of its generation is out; end it when it ends."""
+        try:
+            action()
+            ending = None if run.waiting else self._advance(run)
+        except (KeyboardInterrupt, ExecutorError):
+            raise
+        except RunFailed as failure:
+            ending = "failed", str(failure)
         except Exception:
-            raise RunFailed(f"{self.spec.optimizer} could not be constructed:\n{traceback.format_exc()}")
-        service = bind_rollouts(optimizer, self.spec.seed, self.space, self.tasks)
-        stalled_for = 0
-        while min(self.charged.values()) < self.spec.budget:
-            charged_now = self._generation(optimizer)
-            if service is not None:
-                self._store_rollouts(service)
-            self.generation += 1
-            stalled_for = 0 if charged_now else stalled_for + 1
-            if stalled_for >= self.stall_limit:
-                return "stalled", (
-                    f"{self.spec.optimizer} proposed nothing new for {stalled_for} consecutive generations "
-                    f"(stall limit {self.stall_limit}); stopped at {sum(self.charged.values())} evaluations"
-                )
-        unreplayed = len(self.records) - sum(self.charged.values())
-        if unreplayed > 0:
-            raise RunFailed(f"replay diverged: {unreplayed} recorded evaluations were never asked again")
-        return "finished", None
+            ending = "failed", f"harness error:\n{traceback.format_exc()}"
+        if ending is not None:
+            self._end(run, *ending)
+
+    def _advance(self, run: _Run) -> tuple[str, str | None] | None:
+        """Tell and ask ``run`` until it has evaluations out (``None``) or ends (its status and reason)."""
+        while True:
+            if run.asked is not None:
+                stalled = run.tell()
+                if stalled is not None:
+                    return stalled
+            if run.spent():
+                return run.conclude()
+            for position, job in enumerate(run.ask()):
+                self.tickets[self.executor.submit(job)] = (run, position)
+            if run.waiting:
+                return None
+
+    def _end(self, run: _Run, status: str, reason: str | None) -> None:
+        left = [ticket for ticket, (owner, _) in self.tickets.items() if owner is run]
+        if left:
+            self.executor.cancel(left)
+            for ticket in left:
+                del self.tickets[ticket]
+        self.open.remove(run)
+        self.ended(run, status, reason)
 
 
 def replay(spec: RunSpec, store: RunStore, executor: Executor, stall_limit: int = STALL_LIMIT) -> RunSummary:
@@ -616,12 +770,10 @@ def replay(spec: RunSpec, store: RunStore, executor: Executor, stall_limit: int 
     summary's status is ``failed`` with the reason when the optimizer asked differently from the
     records, else how the replayed loop ended.
     """
-    run = _Run(spec, store, executor, SilentReporter(), stall_limit, owner="replay")
-    try:
-        status, reason = run.execute()
-    except RunFailed as failure:
-        status, reason = "failed", str(failure)
-    return run.summary(status, reason, 0.0)
+    run = _Run(spec, store, SilentReporter(), stall_limit)
+    endings: list[RunSummary] = []
+    _Scheduler(executor, 1, lambda run, status, reason: endings.append(run.summary(status, reason, 0.0))).drive(iter([run]))
+    return endings[0]
 
 
 def _version_mismatch(record: RunRecord, spec: RunSpec) -> str | None:
@@ -664,27 +816,75 @@ def _owner_is_dead(owner: str | None) -> bool:
     return False
 
 
-class _Lease:
-    """Keeps a run's lease fresh from a background thread while its evaluations run."""
+class _Leases:
+    """Keeps the leases of every open run of one :func:`execute` call fresh, from one background thread."""
 
-    def __init__(self, store: RunStore, run: _Run) -> None:
+    def __init__(self, store: RunStore, owner: str) -> None:
         self.path = store.path
-        self.run = run
+        self.owner = owner
+        self._runs: dict[str, _Run] = {}
+        self._lock = threading.Lock()
         self.stop = threading.Event()
-        self.thread = threading.Thread(target=self._beat, name=f"lease-{run.run_id}", daemon=True)
+        self.thread = threading.Thread(target=self._beat, name="leases", daemon=True)
+
+    def add(self, run: _Run) -> None:
+        """Keep ``run``'s lease (just claimed) fresh."""
+        with self._lock:
+            self._runs[run.run_id] = run
+
+    def discard(self, run: _Run) -> None:
+        """Stop refreshing ``run``'s lease (it has ended)."""
+        with self._lock:
+            self._runs.pop(run.run_id, None)
+
+    def held(self) -> list[_Run]:
+        """The runs whose leases are kept."""
+        with self._lock:
+            return list(self._runs.values())
 
     def _beat(self) -> None:
         with RunStore(self.path) as store:
             while not self.stop.wait(HEARTBEAT_S):
-                store.heartbeat(self.run.run_id, self.run.owner, self.run.generation, self.run.rejected)
+                for run in self.held():
+                    store.heartbeat(run.run_id, self.owner, run.generation, run.rejected)
 
-    def __enter__(self) -> _Lease:
+    def __enter__(self) -> _Leases:
         self.thread.start()
         return self
 
     def __exit__(self, *exc: object) -> None:
         self.stop.set()
         self.thread.join()
+
+
+@dataclass(frozen=True)
+class Utilisation:
+    """How busy the workers of one :func:`execute` call were.
+
+    Attributes:
+        cpu_seconds: CPU time of the evaluations it ran (each job's ``cpu_seconds``; answers
+            from the records and invalid designs cost none).
+        workers: the executor's workers.
+        wall_seconds: wall time of the call, from planning the first run to the last run's end.
+    """
+
+    cpu_seconds: float
+    workers: int
+    wall_seconds: float
+
+    @property
+    def share(self) -> float:
+        """Evaluation CPU time over workers x wall time (0 when no time passed)."""
+        capacity = self.workers * self.wall_seconds
+        return self.cpu_seconds / capacity if capacity > 0 else 0.0
+
+
+class Execution(list[RunSummary]):
+    """The summaries of one :func:`execute` call, one per spec in order, and its :class:`Utilisation`."""
+
+    def __init__(self, summaries: Iterable[RunSummary], utilisation: Utilisation) -> None:
+        super().__init__(summaries)
+        self.utilisation = utilisation
 
 
 def execute(
@@ -694,8 +894,13 @@ def execute(
     reporter: Reporter | None = None,
     stall_limit: int = STALL_LIMIT,
     retry_failed: bool = False,
-) -> list[RunSummary]:
-    """Run (or resume) every spec in turn; a failing run is recorded and the others go on.
+    concurrent_runs: int | None = None,
+) -> Execution:
+    """Run (or resume) every spec, several at once on one executor; a failing run is recorded
+    and the others go on.
+
+    Runs are opened in spec order as the executor has room (see :class:`_Scheduler`); each run's
+    records are exactly those it gets when run alone, whatever runs beside it.
 
     Args:
         specs: the runs, from :func:`plan_runs`.
@@ -704,62 +909,76 @@ def execute(
         reporter: receives progress (default: none shown).
         stall_limit: consecutive generations without anything new before a run stalls (>= 1).
         retry_failed: resume runs recorded as failed instead of only reporting them.
+        concurrent_runs: how many runs to keep open at once (>= 1; 1 runs them one after
+            another); ``None`` opens another run whenever a worker would otherwise idle.
 
     Raises:
-        ValueError: ``stall_limit`` is below 1; nothing has been run.
+        ValueError: ``stall_limit`` or ``concurrent_runs`` is below 1; nothing has been run.
         KeyboardInterrupt, ExecutorError: the command was interrupted, or the executor cannot
-            evaluate at all; the current run's records are kept and its lease released, so
-            the same call resumes it.
+            evaluate at all; every open run's records are kept and its lease released, so
+            the same call resumes them.
 
     Returns:
-        One summary per spec, in order. A run already ended in the store is summarised from
-        its records; a run leased by another live process, or recorded with another optimizer
-        version, is ``skipped`` with the reason.
+        One summary per spec, in order, with the call's utilisation. A run already ended in the
+        store is summarised from its records; a run leased by another live process, or recorded
+        with another optimizer version, is ``skipped`` with the reason.
     """
     if stall_limit < 1:
         raise ValueError(f"the stall limit must be at least 1 generation, got {stall_limit}")
+    if concurrent_runs is not None and concurrent_runs < 1:
+        raise ValueError(f"concurrent runs must be at least 1, got {concurrent_runs}")
+    began = time.perf_counter()
     reporter = reporter or SilentReporter()
     owner = f"{socket.gethostname()}:{os.getpid()}:{uuid.uuid4().hex[:8]}"
-    summaries = []
-    for spec in specs:
-        start = time.perf_counter()
-        record = store.ensure_run(spec, provenance(spec.optimizer, spec.tasks))
-        if record.status == "failed" and retry_failed:
-            store.reopen(spec.run_id)
-            record = store.run(spec.run_id) or record
-        run = _Run(spec, store, executor, reporter, stall_limit, owner)
-        if record.status in FINAL_STATUSES:
-            for evaluation in run.records.values():
-                run.charged[evaluation.task] += 1
-                run._note(evaluation)
-            run.generation = record.generations
-            run.rejected = record.rejected
-            summary = run.summary(record.status, record.reason, 0.0)
-            summary.resumed = summary.already_ended = True
-            reporter.run_ended(summary)
-            summaries.append(summary)
-            continue
-        mismatch = _version_mismatch(record, spec)
-        stale_after = 0.0 if _owner_is_dead(record.owner) else LEASE_STALE_S
-        if mismatch or not store.claim(spec.run_id, owner, stale_after):
-            reason = mismatch or f"run {spec.run_id} is being run by another process ({record.owner})"
-            summary = run.summary("skipped", reason, 0.0)
-            reporter.run_ended(summary)
-            summaries.append(summary)
-            continue
-        reporter.run_started(spec, spec.run_id, spec.budget * len(spec.tasks), len(run.records))
-        try:
-            with _Lease(store, run):
-                status, reason = run.execute()
-        except RunFailed as failure:
-            status, reason = "failed", str(failure)
-        except (KeyboardInterrupt, ExecutorError):
-            store.release(spec.run_id, owner)
-            raise
-        except Exception:
-            status, reason = "failed", f"harness error:\n{traceback.format_exc()}"
-        store.finish(spec.run_id, owner, status, reason, run.generation, run.rejected)
-        summary = run.summary(status, reason, time.perf_counter() - start)
+    leases = _Leases(store, owner)
+    summaries: dict[str, RunSummary] = {}
+
+    def claimed() -> Iterator[_Run]:
+        """The specs' runs to run, each claimed; the others summarised on the way (a spec given
+        twice is run once)."""
+        for spec in {spec.run_id: spec for spec in specs}.values():
+            record = store.ensure_run(spec, provenance(spec.optimizer, spec.tasks))
+            if record.status == "failed" and retry_failed:
+                store.reopen(spec.run_id)
+                record = store.run(spec.run_id) or record
+            run = _Run(spec, store, reporter, stall_limit)
+            if record.status in FINAL_STATUSES:
+                for evaluation in run.records.values():
+                    run.charged[evaluation.task] += 1
+                    run._note(evaluation)
+                run.generation = record.generations
+                run.rejected = record.rejected
+                summary = run.summary(record.status, record.reason, 0.0)
+                summary.resumed = summary.already_ended = True
+                reporter.run_ended(summary)
+                summaries[spec.run_id] = summary
+                continue
+            mismatch = _version_mismatch(record, spec)
+            stale_after = 0.0 if _owner_is_dead(record.owner) else LEASE_STALE_S
+            if mismatch or not store.claim(spec.run_id, owner, stale_after):
+                reason = mismatch or f"run {spec.run_id} is being run by another process ({record.owner})"
+                summary = run.summary("skipped", reason, 0.0)
+                reporter.run_ended(summary)
+                summaries[spec.run_id] = summary
+                continue
+            leases.add(run)
+            reporter.run_started(spec, spec.run_id, spec.budget * len(spec.tasks), len(run.records))
+            yield run
+
+    def ended(run: _Run, status: str, reason: str | None) -> None:
+        store.finish(run.run_id, owner, status, reason, run.generation, run.rejected)
+        leases.discard(run)
+        summary = run.summary(status, reason, time.perf_counter() - run.began)
         reporter.run_ended(summary)
-        summaries.append(summary)
-    return summaries
+        summaries[run.run_id] = summary
+
+    try:
+        with leases:
+            _Scheduler(executor, concurrent_runs, ended).drive(claimed())
+    except BaseException:
+        for run in leases.held():
+            store.release(run.run_id, owner)
+        raise
+    ordered = [summaries[spec.run_id] for spec in specs]
+    cpu_seconds = sum(summary.cpu_seconds for summary in ordered)
+    return Execution(ordered, Utilisation(cpu_seconds, executor.workers, time.perf_counter() - began))

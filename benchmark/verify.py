@@ -42,7 +42,7 @@ import itertools
 import json
 import math
 import sys
-from collections.abc import Iterator, Mapping, Sequence
+from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -212,20 +212,22 @@ class RecordsOnly(Executor):
     workers = 1
 
     def __init__(self, optimizer: str) -> None:
+        super().__init__()
         self.optimizer = optimizer
 
-    def run(self, jobs: Sequence[EvaluationJob]) -> Iterator[tuple[int, JobOutcome]]:
-        """Refuse every job.
+    def submit(self, job: EvaluationJob) -> int:
+        """Refuse the job.
 
         Raises:
-            RunFailed: naming the first design that is not in the records.
+            RunFailed: naming the design, which is not in the records.
         """
-        if jobs:
-            raise RunFailed(
-                f"replay diverged: {self.optimizer} proposed {jobs[0].task} design {jobs[0].design}, "
-                "which is not in the records"
-            )
-        return iter(())
+        raise RunFailed(
+            f"replay diverged: {self.optimizer} proposed {job.task} design {job.design}, which is not in the records"
+        )
+
+    def collect(self, timeout: float | None = None) -> list[tuple[int, JobOutcome]]:
+        """Nothing is ever evaluated."""
+        return []
 
 
 class ReplayStore(RunStore):
