@@ -4,6 +4,7 @@
     bench run --task NAME [NAME ...] | all  --optimizer NAME [NAME ...]  [--budget 1000]
               [--seed S [S ...]] [--protocol NAME[:key=value,...]] [--param key=value]
               [--workers N] [--executor process | ray[:ADDRESS]] [--store PATH]
+              [--concurrent-runs N]
     bench report --store PATH [PATH ...] --out DIR
     bench leaderboard --store PATH [PATH ...] --out DIR
     bench show --task NAME --design DIGITS [--png FILE | --gif FILE]
@@ -22,6 +23,7 @@ import signal
 import sqlite3
 import sys
 import tempfile
+import threading
 from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
@@ -43,7 +45,7 @@ from morphbench.registry import REGISTRIES
 from morphbench.store import RunStore, StoreError
 
 DEFAULT_STORE = Path("results") / "morphbench.sqlite"
-EXIT_OK, EXIT_FAILED_RUNS, EXIT_USAGE, EXIT_INTERRUPTED = 0, 1, 2, 130
+EXIT_OK, EXIT_FAILED_RUNS, EXIT_USAGE, EXIT_INTERRUPTED, EXIT_TERMINATED = 0, 1, 2, 130, 143
 LOG_WIDTH = 10_000
 """Line width of output that is not a terminal (logs, CI): wide enough that nothing is cut."""
 
@@ -115,6 +117,15 @@ def _capped_workers(console: Console, executor: str, workers: int | None) -> int
     return workers
 
 
+class Terminated(KeyboardInterrupt):
+    """SIGTERM arrived during `bench run`: stopped like Ctrl-C, so every open run's records are
+    kept and its lease released."""
+
+
+def _raise_terminated(signum: int, frame: object) -> None:
+    raise Terminated
+
+
 def _resume_command(args: argparse.Namespace) -> str:
     return "bench " + shlex.join(args.argv)
 
@@ -166,6 +177,7 @@ def _run(args: argparse.Namespace) -> int:
     return execute_specs(
         specs, console, "bench run", args.store, args.executor, args.workers, _resume_command(args),
         stall_limit=args.stall_limit, retry_failed=args.retry_failed, verbose=args.verbose,
+        concurrent_runs=args.concurrent_runs,
     )
 
 
@@ -180,14 +192,16 @@ def execute_specs(
     stall_limit: int = STALL_LIMIT,
     retry_failed: bool = False,
     verbose: bool = False,
+    concurrent_runs: int | None = None,
 ) -> int:
     """Run (or resume) planned ``specs`` into the store at ``store_path``, as `bench run` does.
 
     Opens the store and the executor (one line and exit 2 when either cannot be had), shows
-    progress, prints the summary and each failed run, and turns Ctrl-C into one line naming
-    what was kept and ``resume_command``. Returns the command's exit status.
+    progress, prints the summary, the utilisation line and each failed run, and turns Ctrl-C
+    (exit 130) or SIGTERM (exit 143) into one line naming what was kept and ``resume_command``.
+    Returns the command's exit status.
     """
-    from morphbench.progress import LogReporter, RichReporter, summary_table
+    from morphbench.progress import LogReporter, RichReporter, summary_table, utilisation_line
 
     problem = writable_problem(store_path)
     if problem:
@@ -214,20 +228,32 @@ def execute_specs(
         return EXIT_USAGE
     console.print(f"morphbench {__version__}: {len(specs)} run(s) into {store_path} on {executor.workers} worker(s)", markup=False, highlight=False)
     reporter = RichReporter(console) if console.is_terminal else LogReporter(sys.stderr)
+    in_main_thread = threading.current_thread() is threading.main_thread()  # signal handlers live there only
+    terminate = signal.signal(signal.SIGTERM, _raise_terminated) if in_main_thread else None
     try:
         with store, executor, reporter:
-            summaries = execute(specs, store, executor, reporter, stall_limit=stall_limit, retry_failed=retry_failed)
-    except KeyboardInterrupt:
-        signal.signal(signal.SIGINT, signal.SIG_IGN)  # a second Ctrl-C must not cut the message short
+            summaries = execute(
+                specs, store, executor, reporter, stall_limit=stall_limit, retry_failed=retry_failed,
+                concurrent_runs=concurrent_runs,
+            )
+    except KeyboardInterrupt as stop:
+        if in_main_thread:  # a second Ctrl-C or SIGTERM must not cut the message short
+            signal.signal(signal.SIGINT, signal.SIG_IGN)
+            signal.signal(signal.SIGTERM, signal.SIG_IGN)
         with RunStore(store_path, readonly=True) as kept:
             evaluations = sum(len(kept.evaluations(spec.run_id)) for spec in specs)
-        _error(console, f"{command}: interrupted; {evaluations} evaluation(s) of these runs are kept in {store_path}; "
+        how = "terminated (SIGTERM)" if isinstance(stop, Terminated) else "interrupted"
+        _error(console, f"{command}: {how}; {evaluations} evaluation(s) of these runs are kept in {store_path}; "
                         f"resume with: {resume_command}")
-        return EXIT_INTERRUPTED
+        return EXIT_TERMINATED if isinstance(stop, Terminated) else EXIT_INTERRUPTED
     except ExecutorError as error:
         _error(console, f"{command}: {error}; the runs' records are kept, rerun the same command to resume")
         return EXIT_FAILED_RUNS
+    finally:
+        if in_main_thread:
+            signal.signal(signal.SIGTERM, terminate)
     _console(stderr=False).print(summary_table(summaries))
+    console.print(utilisation_line(summaries.utilisation), markup=False, highlight=False)
     _report_failures(console, summaries, verbose)
     return EXIT_FAILED_RUNS if any(s.status == "failed" for s in summaries) else EXIT_OK
 
@@ -267,6 +293,10 @@ def build_parser() -> argparse.ArgumentParser:
         help=f"stop a run after N generations without a new design (default {STALL_LIMIT})",
     )
     run.add_argument("--retry-failed", action="store_true", help="resume runs recorded as failed")
+    run.add_argument(
+        "--concurrent-runs", type=_at_least_one("--concurrent-runs"), default=None, metavar="N",
+        help="keep N runs open at once (1: one after another); default: open another run whenever a worker would idle",
+    )
     run.add_argument("-v", "--verbose", action="store_true", help="show failed runs' full reasons (tracebacks)")
     run.set_defaults(func=_run)
 

@@ -17,7 +17,7 @@ from rich.markup import escape
 from rich.progress import BarColumn, MofNCompleteColumn, Progress, TaskID, TextColumn, TimeRemainingColumn
 from rich.table import Table
 
-from morphbench.harness import RunSummary
+from morphbench.harness import RunSummary, Utilisation
 from morphbench.store import RunSpec
 
 LOG_EVERY_PERCENT = 10
@@ -139,6 +139,14 @@ class RichReporter:
             self.display.update(self.bars[summary.run_id], description=escape(f"{summary.spec.label()} [{summary.status}]"))
         else:
             self.console.print(f"{summary.spec.label()}: {ended_note(summary)}", markup=False, highlight=False, soft_wrap=True)
+
+
+def utilisation_line(utilisation: Utilisation) -> str:
+    """The closing line of `bench run`: how busy its workers were."""
+    return (
+        f"utilisation {utilisation.share * 100:.0f} %: {utilisation.cpu_seconds:.1f} s of evaluation CPU time "
+        f"on {utilisation.workers} worker(s) in {utilisation.wall_seconds:.1f} s"
+    )
 
 
 def summary_table(summaries: Sequence[RunSummary]) -> Table:
