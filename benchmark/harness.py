@@ -18,6 +18,17 @@ multitask optimizer one run over every task. For each generation the harness
 A run ends when every task's budget is spent, or when :data:`STALL_LIMIT` consecutive
 generations charge nothing new (status ``stalled``).
 
+Concurrent runs: :func:`execute` keeps several runs open on one executor (the executor is a
+stream of jobs, :mod:`morphbench.executors`). The moment the last evaluation of a run's
+generation arrives, that run is told and asked again and its new jobs queue behind the others,
+so a free worker takes the next job of whichever run has work and never waits for one run's
+tail. Runs are opened in spec order (claimed, or skipped, when they are reached); a new one
+opens when fewer evaluations are out than the executor has workers, so at most one run per
+worker is ever open, about ``workers / generation size + 1`` in practice (``concurrent_runs``
+fixes the number instead; 1 runs them one after another). A run's records depend only on its
+own ask/tell sequence, never on the runs beside it, so they are exactly those it gets alone.
+The optimizers' ask and tell run in the calling thread, one at a time.
+
 Resume: re-running a spec that is not finished rebuilds its optimizer and replays the loop.
 Recorded designs are answered from the store exactly as they were answered the first time (a
 record charged in generation *g* counts as new in generation *g*), so the optimizer reaches the

@@ -107,6 +107,17 @@ def test_a_real_local_ray_cluster_gives_the_same_records(tmp_path: Path, ray_clu
 
 
 @pytest.mark.ray
+def test_concurrent_runs_on_a_real_ray_cluster_give_the_records_of_runs_run_one_at_a_time(tmp_path: Path, ray_cluster: str) -> None:
+    specs = plan_runs(["ga", "random"], ["Match-v0", "Trap-v0"], [0, 1], 40)
+    with RunStore(tmp_path / "alone.sqlite") as store:
+        execute(specs, store, InlineExecutor(), concurrent_runs=1)
+    with RunStore(tmp_path / "ray.sqlite") as store, RayExecutor(ray_cluster) as executor:
+        summaries = execute(specs, store, executor, concurrent_runs=4)
+    assert [s.status for s in summaries] == ["finished"] * 8 and summaries.utilisation.workers == 2
+    assert records(tmp_path / "alone.sqlite") == records(tmp_path / "ray.sqlite")
+
+
+@pytest.mark.ray
 def test_bench_run_with_executor_ray_starts_a_local_cluster(tmp_path: Path) -> None:
     import sys
 
