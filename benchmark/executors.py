@@ -14,9 +14,9 @@ yield ``(position, outcome)`` as each finishes). Every job is a pure function of
 * :class:`ProcessExecutor` keeps ``workers`` single-threaded worker processes. A worker is a
   fresh ``python -c`` interpreter that imports morphbench only, never the caller's ``__main__``,
   so a script without an ``if __name__ == "__main__":`` guard, a script piped into ``python -``
-  and a notebook all work. Jobs are sent to free workers as they are submitted and as earlier
-  ones finish (before :meth:`~Executor.collect` returns), so the pool stays busy while the caller
-  works on what it collected. A worker that dies mid-evaluation (segfault, ``os._exit``, OOM
+  and a notebook all work. A dispatcher thread owns the pool and hands the next queued job to a
+  worker the moment it is free, so the pool stays busy while the caller works on what it
+  collected (or sits in an optimizer's ``tell``). A worker that dies mid-evaluation (segfault, ``os._exit``, OOM
   kill) or cannot be sent its job is replaced and the job retried once, then reported failed
   with the reason; an evaluation that exceeds its time limit is reported failed and its worker
   replaced; a worker that cannot start at all raises :class:`ExecutorError` instead of being
@@ -24,7 +24,8 @@ yield ``(position, outcome)`` as each finishes). Every job is a pure function of
 * :class:`RayExecutor` submits jobs as Ray tasks to a local cluster it starts, or to an existing
   cluster at an address; Ray retries a task whose worker died once, then it is reported failed.
   It keeps at most one task per CPU in flight (the rest wait in its queue), so that a task's
-  time limit counts from its start.
+  time limit counts from its start; it hands out queued jobs when called (``submit``,
+  ``collect``), so a CPU that frees while the caller is busy elsewhere waits for its next call.
 """
 
 from __future__ import annotations
@@ -36,6 +37,7 @@ import socket
 import subprocess
 import sys
 import tempfile
+import threading
 import time
 import traceback
 from abc import ABC, abstractmethod
@@ -383,6 +385,11 @@ class _Worker:
 class ProcessExecutor(Executor):
     """A pool of single-threaded worker processes that survives workers dying or hanging.
 
+    A dispatcher thread owns the pool: it hands a queued job to a worker the moment the worker
+    is free and reads outcomes as they come, so the workers keep evaluating while the caller is
+    busy elsewhere (recording results, an optimizer's ``tell``). The pool starts with the first
+    submitted job.
+
     Args:
         workers: number of worker processes (default: every core this process may use).
         retries: further tries of a job whose worker died.
@@ -396,8 +403,114 @@ class ProcessExecutor(Executor):
         self.workers = _checked_workers(workers)
         self.retries = retries
         self._pool: list[_Worker] = []
+        """The workers; only the dispatcher thread changes it while that thread runs."""
         self._deaths: dict[int, int] = {}
-        """Ticket -> how many workers died running it."""
+        """Ticket -> how many workers died running it (the dispatcher's own)."""
+        self._changed = threading.Condition()
+        """Guards the queue, the finished outcomes, the running and cancelled tickets, the error
+        and the closing flag; notified whenever a job finishes or the dispatcher stops."""
+        self._running: set[int] = set()
+        self._cancelled: set[int] = set()
+        self._error: ExecutorError | None = None
+        self._closing = False
+        self._wake_in, self._wake_out = socket.socketpair()
+        self._wake_out.setblocking(False)
+        self._dispatcher: threading.Thread | None = None
+
+    def submit(self, job: EvaluationJob) -> int:
+        """Queue ``job`` for the next free worker; return its ticket.
+
+        Raises:
+            ExecutorError: a worker could not start (raised by the call after it happened).
+        """
+        with self._changed:
+            self._raise_error()
+            ticket = next(self._tickets)
+            self._queue.append((ticket, job))
+            if self._dispatcher is None or not self._dispatcher.is_alive():
+                self._closing = False
+                self._dispatcher = threading.Thread(target=self._serve, name="process-executor", daemon=True)
+                self._dispatcher.start()
+        self._wake()
+        return ticket
+
+    def collect(self, timeout: float | None = None) -> list[tuple[int, JobOutcome]]:
+        """Wait for the dispatcher to finish a job (see the module doc for deaths and time limits).
+
+        Raises:
+            ExecutorError: a worker could not start.
+        """
+        until = None if timeout is None else time.monotonic() + timeout
+        with self._changed:
+            while not self._finished and self._error is None and (self._queue or self._running):
+                remaining = None if until is None else until - time.monotonic()
+                if remaining is not None and remaining <= 0:
+                    break
+                self._changed.wait(remaining)
+            self._raise_error()
+            return self._take_finished()
+
+    def cancel(self, tickets: Iterable[int]) -> None:
+        """Drop jobs; a worker running one of them is killed (and replaced when needed)."""
+        dropped = set(tickets)
+        with self._changed:
+            super().cancel(dropped)
+            self._cancelled |= dropped & self._running
+        self._wake()
+
+    def close(self) -> None:
+        """Stop the dispatcher and every worker, and forget every queued job."""
+        with self._changed:
+            self._closing = True
+            self._queue.clear()
+            self._finished.clear()
+        self._wake()
+        if self._dispatcher is not None:
+            self._dispatcher.join()
+            self._dispatcher = None
+        for worker in self._pool:
+            if worker.job is None:
+                worker.stop()
+            else:  # its job is dropped: no need to wait for it
+                worker.kill()
+        self._pool = []
+        self._running.clear()
+        self._cancelled.clear()
+
+    def _raise_error(self) -> None:
+        if self._error is not None:
+            raise self._error
+
+    def _wake(self) -> None:
+        """Wake the dispatcher from its wait (a full wake-up buffer already wakes it)."""
+        try:
+            self._wake_out.send(b"!")
+        except OSError:
+            pass
+
+    # the dispatcher thread --------------------------------------------------------------------
+
+    def _serve(self) -> None:
+        try:
+            while True:
+                with self._changed:
+                    if self._closing:
+                        return
+                    cancelled, self._cancelled = self._cancelled, set()
+                for worker in [w for w in self._pool if w.job is not None and w.job[0] in cancelled]:
+                    self._pool.remove(worker)
+                    worker.kill()
+                    self._deaths.pop(worker.job[0], None)
+                    with self._changed:
+                        self._running.discard(worker.job[0])
+                        self._changed.notify_all()
+                self._start_queued()
+                self._serve_busy()
+        except Exception as error:
+            failure = error if isinstance(error, ExecutorError) else ExecutorError(f"the worker pool stopped: {_first_line(error)}")
+            with self._changed:
+                self._error = failure
+                self._changed.notify_all()
 
     def _ensure_pool(self) -> None:
         """Start missing workers and wait until each one has said it is ready."""
@@ -419,19 +532,56 @@ class ProcessExecutor(Executor):
 
     def _start_queued(self) -> None:
         """Send queued jobs to idle workers, replacing any that died while idle."""
-        while self._queue:
+        while True:
+            with self._changed:
+                if not self._queue:
+                    return
             self._ensure_pool()
             idle = [worker for worker in self._pool if worker.job is None]
             if not idle:
                 return
             for worker in idle:
-                if not self._queue:
-                    return
-                worker.job, worker.started = self._queue.popleft(), None
+                with self._changed:
+                    if not self._queue:
+                        return
+                    worker.job = self._queue.popleft()
+                    self._running.add(worker.job[0])
+                worker.started = None
                 try:
                     worker.connection.send(worker.job[1])
                 except OSError:
                     self._fail_worker(worker)
+
+    def _serve_busy(self) -> None:
+        """Wait for a busy worker's message, a time limit or a wake-up, and handle what came."""
+        busy = [worker for worker in self._pool if worker.job is not None]
+        deadlines = [w.started + w.job[1].time_limit for w in busy
+                     if w.job is not None and w.started is not None and w.job[1].time_limit > 0]
+        wait_s = max(0.0, min(deadlines) - time.monotonic()) if deadlines else None
+        ready = set(wait([worker.connection for worker in busy] + [self._wake_in], wait_s))
+        if self._wake_in in ready:
+            self._wake_in.recv(4096)
+        now = time.monotonic()
+        for worker in busy:
+            assert worker.job is not None
+            ticket, job = worker.job
+            if worker.connection not in ready:
+                if worker.started is not None and job.time_limit > 0 and now - worker.started >= job.time_limit:
+                    self._pool.remove(worker)
+                    worker.kill()
+                    self._finish(ticket, timed_out(job, now - worker.started))
+                continue
+            try:
+                message = worker.connection.recv()
+            except (EOFError, OSError):
+                self._fail_worker(worker)
+                continue
+            if message == STARTED:
+                worker.started = now
+                continue
+            worker.job = None
+            self._finish(ticket, message)
+            self._start_queued()  # the freed worker takes the next job at once
 
     def _fail_worker(self, worker: _Worker) -> None:
         """Replace a dead worker; requeue its job first in line, or finish it failed once retries are spent."""
@@ -442,76 +592,24 @@ class ProcessExecutor(Executor):
         worker.kill()
         self._deaths[ticket] = self._deaths.get(ticket, 0) + 1
         if self._deaths[ticket] <= self.retries:
-            self._queue.appendleft((ticket, job))
+            with self._changed:
+                self._running.discard(ticket)
+                if ticket not in self._cancelled:
+                    self._queue.appendleft((ticket, job))
+                self._changed.notify_all()
             return
         self._finish(ticket, JobOutcome(None, error=f"{reason} (tried {self._deaths[ticket]} times)"))
 
     def _finish(self, ticket: int, outcome: JobOutcome) -> None:
+        """Hand a finished job to :meth:`collect`, unless it was cancelled meanwhile."""
         self._deaths.pop(ticket, None)
-        self._finished.append((ticket, outcome))
-
-    def collect(self, timeout: float | None = None) -> list[tuple[int, JobOutcome]]:
-        """Wait for workers' outcomes; replace dead or timed-out workers (see the module doc).
-
-        Before returning, the workers that finished are given the next queued jobs.
-        """
-        until = None if timeout is None else time.monotonic() + timeout
-        while True:
-            self._start_queued()
-            if self._finished:
-                return self._take_finished()
-            busy = [worker for worker in self._pool if worker.job is not None]
-            if not busy:
-                return []
-            deadlines = [w.started + w.job[1].time_limit for w in busy
-                         if w.job is not None and w.started is not None and w.job[1].time_limit > 0]
-            if until is not None:
-                deadlines.append(until)
-            wait_s = max(0.0, min(deadlines) - time.monotonic()) if deadlines else None
-            ready = set(wait([worker.connection for worker in busy], wait_s))
-            now = time.monotonic()
-            for worker in busy:
-                assert worker.job is not None
-                ticket, job = worker.job
-                if worker.connection not in ready:
-                    if worker.started is not None and job.time_limit > 0 and now - worker.started >= job.time_limit:
-                        self._pool.remove(worker)
-                        worker.kill()
-                        self._finish(ticket, timed_out(job, now - worker.started))
-                    continue
-                try:
-                    message = worker.connection.recv()
-                except (EOFError, OSError):
-                    self._fail_worker(worker)
-                    continue
-                if message == STARTED:
-                    worker.started = now
-                    continue
-                worker.job = None
-                self._finish(ticket, message)
-            if self._finished:
-                self._start_queued()
-                return self._take_finished()
-            if until is not None and time.monotonic() >= until:
-                return []
-
-    def cancel(self, tickets: Iterable[int]) -> None:
-        """Drop jobs; a worker running one of them is killed (and replaced when needed)."""
-        dropped = set(tickets)
-        super().cancel(dropped)
-        for worker in [w for w in self._pool if w.job is not None and w.job[0] in dropped]:
-            self._pool.remove(worker)
-            worker.kill()
-        for ticket in dropped:
-            self._deaths.pop(ticket, None)
-
-    def close(self) -> None:
-        """Stop every worker and forget every queued job."""
-        self._queue.clear()
-        self._finished.clear()
-        for worker in self._pool:
-            worker.stop()
-        self._pool = []
+        with self._changed:
+            self._running.discard(ticket)
+            if ticket in self._cancelled:
+                self._cancelled.discard(ticket)
+            else:
+                self._finished.append((ticket, outcome))
+            self._changed.notify_all()
 
 
 def _ray_run_job(job: EvaluationJob) -> JobOutcome:

@@ -5,6 +5,7 @@ from __future__ import annotations
 import signal
 import subprocess
 import sys
+import time
 from collections.abc import Iterator
 from pathlib import Path
 
@@ -190,6 +191,12 @@ def test_an_executor_streams_jobs_of_several_batches_and_cancels_queued_ones(poo
     assert pool.collect(timeout=0.1) == []
     assert sorted(finished) == sorted(first + second[:1])
     assert [finished[ticket].fitness for ticket in first + second[:1]] == [run_job(job).fitness for job in jobs[:3]]
+
+
+def test_process_workers_take_queued_jobs_while_the_caller_is_busy_elsewhere(pool: ProcessExecutor) -> None:
+    tickets = [pool.submit(EvaluationJob("Match-v0", digits * 25, (5, 5), "none", (), 0)) for digits in "123412"]
+    time.sleep(3)  # the caller in a slow tell: the dispatcher thread keeps handing out jobs meanwhile
+    assert sorted(ticket for ticket, _ in pool.collect(timeout=0)) == tickets
 
 
 SLOW_RUNS = ["run", "--task", "Slow-v0", "--optimizer", "random", "ga", "--budget", "150", "--workers", "2", "--store", "s.sqlite"]
