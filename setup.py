@@ -5,10 +5,11 @@ that ``benchmark/`` installs as ``morphbench``, ``sim/`` as ``morphbench.sim`` a
 every sub-folder that holds an ``__init__.py`` picked up automatically. Nothing installs as a
 top-level ``sim``, ``tasks``, ``optimizers``, ``benchmark`` or ``leaderboard``.
 
-It also declares the simulator's compiled step helper ``morphbench.sim._stepper`` (cffi, see
-``sim/_stepper_build.py``) as an *optional* extension: where it cannot be built (no C compiler,
-no cffi at build time) the install still succeeds and the simulator uses its pure-Python path,
-with identical results.
+It also declares two compiled helpers (cffi) as *optional* extensions: the simulator's step
+helper ``morphbench.sim._stepper`` (``sim/_stepper_build.py``) and PPO's observation step
+``morphbench.protocols._observe`` (``benchmark/protocols/_observe_build.py``). Where they cannot
+be built (no C compiler, no cffi at build time) the install still succeeds and the simulator and
+PPO use their pure-Python paths, with identical results.
 """
 
 import sys
@@ -24,8 +25,9 @@ FOLDERS = {
     "morphbench.optimizers": "optimizers",
     "morphbench.leaderboard": "leaderboard",
 }
-GENERATED = "build/stepper"
-"""Where cffi writes the step helper's C source (relative to the project root, as setup.py runs)."""
+HELPERS = {"sim": ("_stepper_build", "build/stepper"), "benchmark/protocols": ("_observe_build", "build/observe")}
+"""Folder -> (the helper's cffi build module there, where cffi writes its C source, relative to
+the project root as setup.py runs)."""
 
 
 def _packages() -> tuple[list[str], dict[str, str]]:
@@ -40,18 +42,21 @@ def _packages() -> tuple[list[str], dict[str, str]]:
 
 
 def _extensions() -> list[Extension]:
-    """The optional step helper, or nothing where cffi cannot even generate its C source."""
-    sys.path.insert(0, str(ROOT / "sim"))
-    try:
-        from _stepper_build import ffibuilder
-    except ImportError as error:
-        print(f"morphbench: not building the simulator's step helper ({error}); using the pure-Python path")
-        return []
-    finally:
-        sys.path.pop(0)
-    extension = ffibuilder.distutils_extension(tmpdir=GENERATED)
-    extension.optional = True
-    return [extension]
+    """The optional helpers, leaving out any whose C source cffi cannot even generate."""
+    extensions = []
+    for folder, (module, generated) in HELPERS.items():
+        sys.path.insert(0, str(ROOT / folder))
+        try:
+            ffibuilder = __import__(module).ffibuilder
+        except ImportError as error:
+            print(f"morphbench: not building {folder}/{module}'s helper ({error}); using the pure-Python path")
+            continue
+        finally:
+            sys.path.pop(0)
+        extension = ffibuilder.distutils_extension(tmpdir=generated)
+        extension.optional = True
+        extensions.append(extension)
+    return extensions
 
 
 PACKAGES, PACKAGE_DIR = _packages()

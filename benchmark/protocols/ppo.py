@@ -69,6 +69,11 @@ from morphbench.protocols.base import Protocol
 from morphbench.tasks.spec import EnvTask
 from morphbench.threads import single_threaded_torch
 
+try:
+    from morphbench.protocols import _observe
+except ImportError:  # not built: no compiler at install time, or a source checkout
+    _observe = None
+
 DEFAULT_STEPS = 65_536
 """Default training steps (128 updates): an eighth of the paper's, see docs/protocols.md."""
 HIDDEN_LAYERS = 2
@@ -88,6 +93,8 @@ HALF_LOG_TWO_PI = 0.5 * math.log(2.0 * math.pi)
 """The constant term of a unit Gaussian's log-density."""
 GAUSSIAN_ENTROPY_CONSTANT = 0.5 + HALF_LOG_TWO_PI
 """Entropy of a unit Gaussian; a Gaussian with log-std ``s`` has ``s`` more."""
+TANH_BACKWARD = torch.ops.aten.tanh_backward.default
+"""The kernel autograd runs for the gradient through ``tanh`` (``grad * (1 - y * y)``, one kernel)."""
 POLICY_ARTIFACT = "policy.npz"
 """Name of the best policy's weights in :attr:`Evaluation.artifacts`."""
 EVOGYM_ACTION_OFFSET = 1.0
@@ -257,6 +264,56 @@ def normalise(observations: np.ndarray, mean: np.ndarray, var: np.ndarray, clip_
     return out
 
 
+class ObservationNormaliser:
+    """The observations' running statistics and the observations normalised by them, per vector step.
+
+    Each call folds a batch into :attr:`stats` (:meth:`RunningMeanStd.update`) and returns it
+    normalised with the updated statistics (:func:`normalise`), as baselines' ``VecNormalize``.
+    Where the compiled helper ``morphbench.protocols._observe`` is installed (see
+    ``benchmark/protocols/_observe_build.py``) that is one C call doing numpy's arithmetic in
+    numpy's order, with the same bits, instead of about 22 numpy calls; :attr:`stats` is then
+    updated in place.
+
+    Args:
+        num_envs: rows of each batch.
+        obs_dim: columns of each batch.
+        clip_to: normalised observations are clipped to +-this.
+        dtype: the observations' type.
+        compiled: use the helper (``None``: where it is installed and fits, that is for float32
+            observations of at least two columns; numpy sums a single column pairwise, not row
+            by row).
+    """
+
+    def __init__(self, num_envs: int, obs_dim: int, clip_to: float, dtype: np.dtype | type = np.float32, compiled: bool | None = None) -> None:
+        self.stats = RunningMeanStd((obs_dim,))
+        self.clip_to = clip_to
+        self.out = np.zeros((num_envs, obs_dim), np.float32)
+        if compiled is None:
+            compiled = _observe is not None and obs_dim > 1 and np.dtype(dtype) == np.float32
+        self.compiled = compiled
+        if self.compiled:
+            pointer = _observe.ffi.from_buffer
+            self._buffers = (pointer("double[]", self.stats.mean), pointer("double[]", self.stats.var))
+            self._out = pointer("float[]", self.out)
+
+    def __call__(self, observations: np.ndarray) -> np.ndarray:
+        """Fold in observations ``(num_envs, obs_dim)``; returns them normalised (float32), in
+        :attr:`out` (overwritten by the next call)."""
+        stats = self.stats
+        if not self.compiled:
+            stats.update(observations)
+            return normalise(observations, stats.mean, stats.var, self.clip_to, out=self.out)
+        if observations.dtype != np.float32:
+            raise TypeError(f"ObservationNormaliser: float32 observations expected, got {observations.dtype}")
+        rows, columns = self.out.shape
+        mean, var = self._buffers
+        stats.count = _observe.lib.mb_observe(
+            _observe.ffi.from_buffer("float[]", observations), rows, columns, mean, var, stats.count,
+            NORMALISER_EPSILON, self.clip_to, self._out,
+        )
+        return self.out
+
+
 # ---------------------------------------------------------------------------------------------
 # The agent: actor and critic MLPs
 # ---------------------------------------------------------------------------------------------
@@ -285,13 +342,36 @@ def linear_layers(network: nn.Sequential) -> list[tuple[nn.Parameter, nn.Paramet
     return [(layer.weight, layer.bias) for layer in network if isinstance(layer, nn.Linear)]
 
 
-def forward_mlp(x: torch.Tensor, layers: list[tuple[nn.Parameter, nn.Parameter]]) -> torch.Tensor:
+def forward_mlp(x: torch.Tensor, layers: list[tuple[nn.Parameter, nn.Parameter]], hidden: list[torch.Tensor] | None = None) -> torch.Tensor:
     """An :func:`mlp`'s forward pass from its :func:`linear_layers`: the same kernels as calling
-    the ``nn.Sequential``, without its per-module Python overhead (a third of a 128-row pass)."""
+    the ``nn.Sequential``, without its per-module Python overhead (a third of a 128-row pass).
+
+    The hidden layers' outputs are appended to ``hidden`` if given (:func:`backward_mlp` needs them).
+    """
     for weight, bias in layers[:-1]:
         x = torch.tanh(nn.functional.linear(x, weight, bias))
+        if hidden is not None:
+            hidden.append(x)
     weight, bias = layers[-1]
     return nn.functional.linear(x, weight, bias)
+
+
+def backward_mlp(grad: torch.Tensor, x: torch.Tensor, layers: list[tuple[nn.Parameter, nn.Parameter]], hidden: list[torch.Tensor]) -> None:
+    """Write into each parameter's ``.grad`` its gradient, given ``grad``, the gradient of the
+    :func:`forward_mlp` output computed from ``x`` (with its ``hidden`` outputs).
+
+    Autograd's kernels on autograd's operands (``linear`` is ``addmm(bias, x, weight.t())``):
+    the weight's gradient ``grad.t().mm(input)``, the bias's ``grad.sum(0)``, the input's
+    ``grad.mm(weight)`` and ``tanh_backward``; none for ``x``. The results overwrite ``.grad``
+    (autograd adds them to it).
+    """
+    inputs = [x, *hidden]
+    for index in range(len(layers) - 1, -1, -1):
+        weight, bias = layers[index]
+        torch.mm(grad.t(), inputs[index], out=weight.grad)
+        torch.sum(grad, 0, out=bias.grad)
+        if index:
+            grad = TANH_BACKWARD(grad.mm(weight), inputs[index])
 
 
 class Agent(nn.Module):
@@ -392,14 +472,126 @@ class ClippedAdam:
         self.flat.addcdiv_(self.exp_avg, denominator, value=step_size)
 
 
+class PPOLossGradients:
+    """The gradients of PPO's minibatch loss, written out: autograd's kernels in autograd's order.
+
+    On a minibatch of ``rows`` rows, with ``r = exp(log_prob - old_log_prob)`` and advantages ``A``::
+
+        policy_loss = mean(max(-A * r, -A * clamp(r, 1 - clip, 1 + clip)))
+        value_loss = 0.5 * mean(max((v - R)^2, (v_old + clamp(v - v_old, -clip, clip) - R)^2))
+                     (without clip_vloss: 0.5 * mean((v - R)^2))
+        loss = policy_loss - ent_coef * mean(entropy) + vf_coef * value_loss
+
+    :meth:`__call__` runs the forward pass and the backward pass by hand, each gradient by the
+    kernel autograd's derivative formula runs, on the same operands, summed in the order
+    autograd's engine sums them, so the gradients are autograd's to the bit
+    (tests/protocols/test_ppo.py compares them on training minibatches). They are written into
+    the parameters' ``.grad``, then ``gradients`` (the one tensor that holds them all,
+    :attr:`ClippedAdam.flat_grad`) gets ``+ 0.0``: autograd adds into zeroed buffers, ``0 + g``,
+    which differs from ``g`` only in turning a ``-0.0`` into ``+0.0``. Autograd would record
+    about 45 nodes per minibatch and run them through its engine; at 128 rows that bookkeeping,
+    not the arithmetic, was most of an update's cost. The gradients that reach each ``mean``
+    (``1 / rows`` times the loss coefficients) are the same for every minibatch and computed once.
+    The loss value itself is never needed, so it is not formed.
+
+    Args:
+        agent: the agent whose parameters' ``.grad`` receive the gradients.
+        gradients: the tensor holding every ``.grad`` of ``agent`` (:attr:`ClippedAdam.flat_grad`).
+        rows: the minibatch size.
+        clip_coef, clip_vloss, ent_coef, vf_coef: as the protocol's parameters.
+    """
+
+    def __init__(
+        self, agent: Agent, gradients: torch.Tensor, rows: int, clip_coef: float, clip_vloss: bool, ent_coef: float, vf_coef: float,
+    ) -> None:
+        self.agent = agent
+        self.gradients = gradients
+        self.low, self.high = 1.0 - clip_coef, 1.0 + clip_coef
+        self.clip_coef = clip_coef
+        self.clip_vloss = clip_vloss
+        act_dim = agent.actor_logstd.shape[-1]
+        seed = torch.ones(())  # loss.backward()'s initial gradient; below, each node's formula
+        value_mean = torch.mul(torch.mul(seed, vf_coef), 0.5)  # vf_coef * value_loss, 0.5 * mean(...)
+        self.value_rows = value_mean.expand(rows) / rows  # mean's gradient
+        self.value_halves = self.value_rows / 2  # maximum's gradient where its operands tie
+        self.policy_rows = seed.expand(rows) / rows
+        self.policy_halves = self.policy_rows / 2
+        entropy_mean = torch.mul(seed.neg(), ent_coef)  # - ent_coef * mean(entropy)
+        self.entropy_grad = (entropy_mean.expand(rows) / rows).unsqueeze(-1).expand(rows, act_dim)
+        self.zero = torch.scalar_tensor(0.0)  # clamp's gradient outside its range
+
+    def __call__(
+        self, obs: torch.Tensor, actions: torch.Tensor, old_log_probs: torch.Tensor,
+        advantages: torch.Tensor, returns: torch.Tensor, old_values: torch.Tensor,
+    ) -> None:
+        """Set every parameter's ``.grad`` to the loss's gradient on this minibatch, as
+        ``zero_grad()`` and ``loss.backward()`` would (run it under ``torch.no_grad``)."""
+        agent = self.agent
+        actor_hidden: list[torch.Tensor] = []
+        critic_hidden: list[torch.Tensor] = []
+        mean = forward_mlp(obs, agent._actor_layers, actor_hidden)
+        logstd = agent.actor_logstd.expand_as(mean)
+        log_prob, diff, inv_std, z = gaussian_log_prob_terms(actions, mean, logstd)
+        value = forward_mlp(obs, agent._critic_layers, critic_hidden).squeeze(-1)
+
+        # policy_loss: torch.max's gradient goes to the larger operand, half to each where they tie.
+        ratio = (log_prob - old_log_probs).exp()
+        negative_advantages = -advantages
+        unclipped = negative_advantages * ratio
+        clipped = negative_advantages * ratio.clamp(self.low, self.high)
+        tie = unclipped == clipped
+        grad_unclipped = torch.where(tie, self.policy_halves, self.policy_rows).masked_fill_(unclipped < clipped, 0)
+        grad_clipped = torch.where(tie, self.policy_halves, self.policy_rows).masked_fill_(unclipped > clipped, 0)
+        in_range = (ratio >= self.low).logical_and_(ratio <= self.high)
+        grad_ratio = torch.where(in_range, grad_clipped * negative_advantages, self.zero) + grad_unclipped * negative_advantages
+        grad_log_prob = grad_ratio * ratio
+
+        # value_loss: square's gradient is pow's, grad * (2 * x).
+        if self.clip_vloss:
+            change = value - old_values
+            error = value - returns
+            clipped_error = old_values + change.clamp(-self.clip_coef, self.clip_coef) - returns
+            squared, clipped_squared = error.square(), clipped_error.square()
+            tie = squared == clipped_squared
+            grad_squared = torch.where(tie, self.value_halves, self.value_rows).masked_fill_(squared < clipped_squared, 0)
+            grad_clipped_squared = torch.where(tie, self.value_halves, self.value_rows).masked_fill_(squared > clipped_squared, 0)
+            grad_change = grad_clipped_squared * (clipped_error * 2.0)
+            in_range = (change >= -self.clip_coef).logical_and_(change <= self.clip_coef)
+            grad_value = grad_squared * (error * 2.0) + torch.where(in_range, grad_change, self.zero)
+        else:
+            grad_value = self.value_rows * ((value - returns) * 2.0)
+
+        # log_prob = sum(-0.5 * z^2 - logstd - c): logstd's three uses (this "- logstd", z's
+        # exp(-logstd), the entropy) add up in that order, then the expansion sums over the rows.
+        grad_terms = grad_log_prob.unsqueeze(-1).expand_as(mean)
+        grad_z = (grad_terms * -0.5) * (z * 2.0)
+        grad_logstd_expanded = (grad_terms.neg() + ((grad_z * diff) * inv_std).neg()) + self.entropy_grad
+        grad_mean = (grad_z * inv_std).neg()
+
+        torch.sum(grad_logstd_expanded, 0, keepdim=True, out=agent.actor_logstd.grad)
+        backward_mlp(grad_mean, obs, agent._actor_layers, actor_hidden)
+        backward_mlp(grad_value.unsqueeze(-1), obs, agent._critic_layers, critic_hidden)
+        self.gradients.add_(0.0)
+
+
 def gaussian_log_prob(action: torch.Tensor, mean: torch.Tensor, logstd: torch.Tensor) -> torch.Tensor:
     """Log-density of ``action`` under a diagonal Gaussian, summed over the last axis.
 
     Written out rather than through ``torch.distributions.Normal``, whose construction and
     argument checks cost more than the networks on a 4-row batch.
     """
-    z = (action - mean) * torch.exp(-logstd)
-    return (-0.5 * z.square() - logstd - HALF_LOG_TWO_PI).sum(-1)
+    return gaussian_log_prob_terms(action, mean, logstd)[0]
+
+
+def gaussian_log_prob_terms(
+    action: torch.Tensor, mean: torch.Tensor, logstd: torch.Tensor
+) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor, torch.Tensor]:
+    """:func:`gaussian_log_prob` and the terms its gradient needs: ``(log_prob, action - mean,
+    exp(-logstd), z)`` with ``z = (action - mean) * exp(-logstd)``."""
+    diff = action - mean
+    inv_std = torch.exp(-logstd)
+    z = diff * inv_std
+    return (-0.5 * z.square() - logstd - HALF_LOG_TWO_PI).sum(-1), diff, inv_std, z
 
 
 def generalised_advantages(
@@ -650,7 +842,7 @@ class PPOProtocol(Protocol):
 
     def evaluate(self, task: EnvTask, design: np.ndarray, seed: int) -> Evaluation:
         """Train PPO on ``design`` for ``steps`` steps; fitness = the best deterministic return."""
-        with single_threaded_torch():
+        with single_threaded_torch(), torch.no_grad():  # gradients are computed by hand (PPOLossGradients)
             return self._train(task, design, int(seed))
 
     def _train(self, task: EnvTask, design: np.ndarray, seed: int) -> Evaluation:
@@ -672,7 +864,11 @@ class PPOProtocol(Protocol):
             batch_norm_adv = p["norm_adv"] and p["adv_norm_scope"] == "batch"
             minibatch_norm_adv = p["norm_adv"] and p["adv_norm_scope"] == "minibatch"
             optimizer = ClippedAdam(list(agent.parameters()), lr=p["learning_rate"], eps=ADAM_EPSILON)
-            obs_stats = RunningMeanStd((obs_dim,))
+            loss_gradients = PPOLossGradients(
+                agent, optimizer.flat_grad, minibatch_size, p["clip_coef"], p["clip_vloss"], p["ent_coef"], p["vf_coef"]
+            )
+            observe = ObservationNormaliser(num_envs, obs_dim, p["obs_clip"], envs.single_observation_space.dtype)
+            obs_stats = observe.stats
             return_normaliser = ReturnNormaliser(num_envs, p["gamma"], p["reward_clip"])
 
             # Rollout storage (numpy; the torch tensors of the update share its memory).
@@ -691,9 +887,7 @@ class PPOProtocol(Protocol):
             eval_steps = 0
 
             raw_obs, _ = envs.reset(seed=seed + 1)
-            raw_obs = raw_obs.reshape(num_envs, obs_dim)
-            obs_stats.update(raw_obs)
-            next_obs = normalise(raw_obs, obs_stats.mean, obs_stats.var, p["obs_clip"])
+            next_obs = observe(raw_obs.reshape(num_envs, obs_dim))
             next_done = np.zeros(num_envs, np.float32)
 
             for update in range(1, self.updates + 1):
@@ -723,9 +917,7 @@ class PPOProtocol(Protocol):
                         if unstable_flags is not None:
                             unstable_episodes += int(np.count_nonzero(np.asarray(unstable_flags, bool) & done))
 
-                    raw_obs = raw_obs.reshape(num_envs, obs_dim)
-                    obs_stats.update(raw_obs)
-                    normalise(raw_obs, obs_stats.mean, obs_stats.var, p["obs_clip"], out=next_obs)
+                    observe(raw_obs.reshape(num_envs, obs_dim))  # into next_obs
                 dones[0], dones[1:] = next_done, episode_ends[:-1]
                 next_done = episode_ends[-1].astype(np.float32)
                 rewards = return_normaliser(raw_rewards, episode_ends).astype(np.float32)
@@ -733,10 +925,9 @@ class PPOProtocol(Protocol):
                 # 2. Generalised advantage estimates, bootstrapped from the last observation.
                 b_obs = torch.from_numpy(obs.reshape(batch_size, obs_dim))
                 b_actions = torch.from_numpy(actions.reshape(batch_size, act_dim))
-                with torch.no_grad():
-                    b_logprobs, _, b_values = agent.evaluate_actions(b_obs, b_actions)
-                    values = b_values.numpy().reshape(num_steps, num_envs)
-                    next_value = agent.value(torch.from_numpy(next_obs)).numpy()
+                b_logprobs, _, b_values = agent.evaluate_actions(b_obs, b_actions)
+                values = b_values.numpy().reshape(num_steps, num_envs)
+                next_value = agent.value(torch.from_numpy(next_obs)).numpy()
                 advantages = generalised_advantages(
                     rewards, values, dones, next_value, next_done, p["gamma"], p["gae_lambda"]
                 )
@@ -751,26 +942,9 @@ class PPOProtocol(Protocol):
                     order = torch.randperm(batch_size, generator=generator)
                     minibatches = zip(*(column[order].split(minibatch_size) for column in batch), strict=True)
                     for mb_obs, mb_actions, mb_logprobs, mb_advantages, mb_returns, mb_values in minibatches:
-                        new_logprob, entropy, new_value = agent.evaluate_actions(mb_obs, mb_actions)
-                        ratio = (new_logprob - mb_logprobs).exp()
-
                         if minibatch_norm_adv:
                             mb_advantages = (mb_advantages - mb_advantages.mean()) / (mb_advantages.std() + p["adv_norm_eps"])
-                        negative_advantages = -mb_advantages
-                        policy_loss = torch.max(
-                            negative_advantages * ratio,
-                            negative_advantages * ratio.clamp(1.0 - p["clip_coef"], 1.0 + p["clip_coef"]),
-                        ).mean()
-
-                        if p["clip_vloss"]:
-                            clipped = mb_values + (new_value - mb_values).clamp(-p["clip_coef"], p["clip_coef"])
-                            value_loss = 0.5 * torch.max((new_value - mb_returns).square(), (clipped - mb_returns).square()).mean()
-                        else:
-                            value_loss = 0.5 * (new_value - mb_returns).square().mean()
-
-                        loss = policy_loss - p["ent_coef"] * entropy.mean() + p["vf_coef"] * value_loss
-                        optimizer.zero_grad()
-                        loss.backward()
+                        loss_gradients(mb_obs, mb_actions, mb_logprobs, mb_advantages, mb_returns, mb_values)
                         optimizer.step(p["max_grad_norm"])
 
                 # 4. Evaluate the deterministic policy; keep the best one. If no point qualified

@@ -11,12 +11,16 @@ import pytest
 import torch
 
 from morphbench.params import ParameterError
+from morphbench.protocols import ppo
+from morphbench.threads import single_threaded_torch
 from morphbench.protocols._rollout import run_episode
 from morphbench.protocols.ppo import (
     POLICY_ARTIFACT,
     Agent,
     ClippedAdam,
     NumpyActor,
+    ObservationNormaliser,
+    PPOLossGradients,
     PPOProtocol,
     ReturnNormaliser,
     RunningMeanStd,
@@ -271,6 +275,80 @@ def test_clipped_adam_holds_the_agents_parameters_and_gradients_in_its_buffers()
     assert optimizer.flat_grad.count_nonzero() > 0
     optimizer.step(0.5)
     assert not any(torch.equal(value, before[name]) for name, value in agent.state_dict().items())
+
+
+def autograd_loss(agent, obs, actions, old_log_probs, advantages, returns, old_values, clip, clip_vloss, ent_coef, vf_coef):
+    """PPO's minibatch loss as the protocol computed it with autograd before the gradients were written out."""
+    log_prob, entropy, value = agent.evaluate_actions(obs, actions)
+    ratio = (log_prob - old_log_probs).exp()
+    policy_loss = torch.max(-advantages * ratio, -advantages * ratio.clamp(1.0 - clip, 1.0 + clip)).mean()
+    if clip_vloss:
+        clipped = old_values + (value - old_values).clamp(-clip, clip)
+        value_loss = 0.5 * torch.max((value - returns).square(), (clipped - returns).square()).mean()
+    else:
+        value_loss = 0.5 * (value - returns).square().mean()
+    return policy_loss - ent_coef * entropy.mean() + vf_coef * value_loss, ratio
+
+
+@pytest.mark.parametrize(
+    ("rows", "obs_dim", "act_dim", "clip_vloss", "ent_coef", "vf_coef"),
+    [(128, 64, 8, True, 0.01, 0.5), (100, 7, 3, False, 0.0, 1.0), (5, 69, 8, True, 0.3, 0.5)],
+)
+def test_hand_written_gradients_are_autograds_to_the_bit(rows, obs_dim, act_dim, clip_vloss, ent_coef, vf_coef):
+    with single_threaded_torch():  # as in an evaluation (two threads on a busy machine cost seconds)
+        check_hand_written_gradients(rows, obs_dim, act_dim, clip_vloss, ent_coef, vf_coef)
+
+
+def check_hand_written_gradients(rows, obs_dim, act_dim, clip_vloss, ent_coef, vf_coef):
+    """Twelve Adam steps on one minibatch, comparing the gradients with autograd's before each."""
+    agent = Agent(obs_dim, act_dim, 64, torch.Generator().manual_seed(rows), actor_gain=1.0, critic_gain=math.sqrt(2.0))
+    optimizer = ClippedAdam(list(agent.parameters()), lr=3e-3, eps=1e-5)
+    gradients = PPOLossGradients(agent, optimizer.flat_grad, rows, 0.1, clip_vloss, ent_coef, vf_coef)
+    generator = torch.Generator().manual_seed(1)
+    obs = torch.randn(rows, obs_dim, generator=generator).clamp(-10, 10)
+    obs[:, 0] = 0.0  # a constant input: its weights' gradients are sums of zeros
+    with torch.no_grad():
+        actions = agent.actor_mean(obs) + torch.randn(rows, act_dim, generator=generator)
+        old_log_probs, _, old_values = agent.evaluate_actions(obs, actions)  # ratio 1: every max ties at first
+    advantages = torch.randn(rows, generator=generator)
+    advantages[::7] = 0.0
+    returns = old_values + torch.randn(rows, generator=generator) * 0.2
+    clipped_rows = 0
+    for _ in range(12):  # Adam steps move the ratios and values past the clip range
+        optimizer.zero_grad()
+        loss, ratio = autograd_loss(agent, obs, actions, old_log_probs, advantages, returns, old_values, 0.1, clip_vloss, ent_coef, vf_coef)
+        loss.backward()
+        expected = optimizer.flat_grad.clone()
+        optimizer.flat_grad.fill_(float("nan"))  # the hand-written pass must overwrite every gradient
+        with torch.no_grad():
+            gradients(obs, actions, old_log_probs, advantages, returns, old_values)
+        padding = torch.isnan(optimizer.flat_grad)  # between the tensors of the flat buffer
+        assert torch.equal(optimizer.flat_grad[~padding].view(torch.int32), expected[~padding].view(torch.int32))
+        clipped_rows += int(((ratio - 1.0).abs() > 0.1).sum())
+        optimizer.step(0.5)
+    assert clipped_rows > 0
+
+
+@pytest.mark.skipif(ppo._observe is None, reason="the compiled observation step is not built")
+@pytest.mark.parametrize(("num_envs", "obs_dim", "clip"), [(4, 64, 10.0), (1, 2, 10.0), (9, 69, 1.0), (13, 5, 0.0)])
+def test_the_compiled_observation_step_is_numpys_to_the_bit(num_envs, obs_dim, clip):
+    rng = np.random.default_rng(obs_dim)
+    compiled, numpy_path = ObservationNormaliser(num_envs, obs_dim, clip), ObservationNormaliser(num_envs, obs_dim, clip, compiled=False)
+    assert compiled.compiled and not numpy_path.compiled
+    for step in range(60):
+        observations = (rng.normal(size=(num_envs, obs_dim)) * 10.0 ** rng.integers(-15, 15)).astype(np.float32)
+        observations[:, step % obs_dim] = -0.0 if step % 2 else 0.0
+        if step % 3 == 0:
+            observations[:] = observations[0]  # no spread across the rows
+        assert compiled(observations).tobytes() == numpy_path(observations).tobytes()
+        assert compiled.stats.mean.tobytes() == numpy_path.stats.mean.tobytes()
+        assert compiled.stats.var.tobytes() == numpy_path.stats.var.tobytes()
+        assert compiled.stats.count == numpy_path.stats.count
+
+
+def test_a_single_observation_column_takes_the_numpy_path():
+    assert not ObservationNormaliser(4, 1, 10.0).compiled  # numpy sums one column pairwise
+    assert not ObservationNormaliser(4, 8, 10.0, np.float64).compiled
 
 
 def within(tensor: torch.Tensor, buffer: torch.Tensor) -> bool:
