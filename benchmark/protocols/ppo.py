@@ -22,11 +22,14 @@ How a design becomes a fitness:
    autoreset without merging every step's info. Sub-environment ``k`` is reset with seed
    ``evaluation seed + 1 + k``.
 2. Observations are normalised by running mean and variance shared by all sub-environments and
-   clipped to +-``obs_clip``; rewards are divided by the running standard deviation of the
+   clipped to +-``obs_clip`` (:class:`ObservationNormaliser`, one compiled call per step where
+   the helper is built); rewards are divided by the running standard deviation of the
    discounted return and clipped to +-``reward_clip`` (as baselines' ``VecNormalize``).
-3. Torch learns; acting runs the actor in numpy (:class:`NumpyActor`, weights copied after
-   every update): on a batch of 4 observations torch's per-operation overhead costs several
-   times the network's arithmetic. By default the Gaussian policy acts in a normalised action
+3. Torch learns, with the minibatch gradients written out by hand (:class:`PPOLossGradients`,
+   autograd's kernels in autograd's order: its bits without its per-node bookkeeping); acting
+   runs the actor in numpy (:class:`NumpyActor`, weights copied after every update): on a
+   batch of 4 observations torch's per-operation overhead costs several times the network's
+   arithmetic. By default the Gaussian policy acts in a normalised action
    space: ``a`` in [-1, 1] maps to the task's [0.6, 1.6] by ``1.1 + 0.5 a`` (samples are
    clipped when sent to the environment and stored unclipped for the likelihood ratio), so the
    untrained policy's mean is the neutral action; ``action_map=offset`` sends ``1 + a``
@@ -45,7 +48,7 @@ Cost: ``updates * envs * rollout_steps`` training steps plus one evaluation epis
 ``task.max_episode_steps`` steps) per evaluation point: see :meth:`PPOProtocol.cost`.
 
 Determinism: torch draws from a ``torch.Generator`` seeded with the evaluation seed, runs one
-intra-op thread, and the environments are seeded as above; the same (task, design, seed,
+intra-op thread without autograd, and the environments are seeded as above; the same (task, design, seed,
 parameters) gives the same fitness in any process.
 """
 
