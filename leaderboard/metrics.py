@@ -309,8 +309,9 @@ softmax, or a scale-free rule: docs/fidelity.md) is one."""
 def method_labels(methods: Sequence[Method]) -> dict[Method, str]:
     """Table labels: the optimizer name, with what tells its variants apart when it has several.
 
-    A variant is told apart by its parameters when those differ, and by how many tasks it
-    shared (``(6 tasks)``, ``(1 task)``) when that differs. A parameter of
+    A variant is told apart by the parameters whose values differ between the optimizer's
+    variants, and by how many
+    tasks it shared (``(6 tasks)``, ``(1 task)``) when that differs. A parameter of
     :data:`LABELLED_PARAMETERS` is always named (``morphvae-h (selection rank)``). A method from
     elsewhere than the stores given carries its source (``ga [reference 0.2.0]``). Labels are
     unique even when a (hostile) optimizer name looks like another's derived label: a repeated
@@ -324,12 +325,9 @@ def method_labels(methods: Sequence[Method]) -> dict[Method, str]:
     for method in dict.fromkeys(methods):
         siblings = variants[method.optimizer]
         label = method.optimizer
-        if len({m.params for m in siblings}) > 1:
-            label += f" ({parameters_text(method.params) or 'defaults'})"
-        else:
-            named = _labelled_parameters(method.params)
-            if named:
-                label += f" ({named})"
+        shown = _distinguishing_parameters(method.params, [m.params for m in siblings])
+        if shown:
+            label += f" ({shown})"
         if len({m.shared_tasks for m in siblings}) > 1:
             count = len(method.shared_tasks) or 1
             label += f" ({count} task{'s' if count > 1 else ''})"
@@ -344,15 +342,23 @@ def method_labels(methods: Sequence[Method]) -> dict[Method, str]:
     return labels
 
 
-def _labelled_parameters(params: str) -> str:
-    """The :data:`LABELLED_PARAMETERS` that ``params`` (canonical JSON) records, as caption text."""
-    try:
-        recorded = json.loads(params)
-    except ValueError:
-        return ""
-    if not isinstance(recorded, dict):
-        return ""
-    return parameters_text(canonical_json({name: recorded[name] for name in LABELLED_PARAMETERS if name in recorded}))
+def _distinguishing_parameters(params: str, siblings: Sequence[str]) -> str:
+    """Caption text of the parameters of ``params`` that tell it from ``siblings`` (itself included).
+
+    Those whose values differ between the siblings (a parameter one of them lacks differs), and
+    those of :data:`LABELLED_PARAMETERS`; ``defaults`` for a variant that sets none of them.
+    All are canonical JSON objects (:class:`~morphbench.leaderboard.loading.Method`).
+    """
+    recorded = json.loads(params)
+    others = [json.loads(other) for other in dict.fromkeys(siblings)]
+    names = set(LABELLED_PARAMETERS) | {
+        name for other in others for name in other
+        if len({canonical_json({name: o[name]}) if name in o else "" for o in others}) > 1
+    }
+    shown = {name: recorded[name] for name in sorted(names) if name in recorded}
+    if not shown and len(others) > 1:
+        return "defaults"
+    return parameters_text(canonical_json(shown))
 
 
 def check_metric_options(fractions: Sequence[float], top_percents: Sequence[float],

@@ -24,13 +24,14 @@ RAW, STANDARDISED, RANK = "raw", "standardised", "rank"
 SELECTIONS = (RAW, STANDARDISED, RANK)
 """What the selection softmax is taken over: the raw fitness (the paper's rule), the fitness
 standardised over the task's pool, or the normal scores of its ranks (see :func:`selection_scores`)."""
-REFERENCE_SPREAD = 2.86
+REFERENCE_SPREAD = 1.75
 """Standard deviation of fitness under the paper preset (``ppo:preset=paper``) over the
-protocol-fidelity study's reference designs, the median over the robot tasks measured so far
+protocol-fidelity study's reference designs, the median over the robot tasks measured so far:
+Carrier-v0 2.14, Catcher-v0 1.75 and Climber-v0 0.06, 12 designs each, 2026-12-15
 (``python scripts/calibrate_selection.py``; docs/fidelity.md, "Selection pressure and fitness
-scale", gives the measurement and how far it has got). The scale-free selections multiply their
-unit-variance scores by it, so that ``tau`` keeps the paper's meaning: on a pool whose fitness
-has this spread they select as the paper's ``softmax(tau x raw fitness)`` does."""
+scale"). The scale-free selections multiply their unit-variance scores by it, so that ``tau``
+keeps the paper's meaning: on a pool whose fitness has this spread they select as the paper's
+``softmax(tau x raw fitness)`` does."""
 
 
 def selection_scores(fitness: np.ndarray, selection: str, spread: float = REFERENCE_SPREAD) -> np.ndarray:

@@ -6,8 +6,10 @@ One model serves every task of the run (``multitask = True``). Each generation:
    the generation (Algorithm 2, step 1; see :mod:`._morphvae_rebalance` for the bounded query
    loop, rebalancing and fallbacks). As in the released code (MorphVAE.py, line 147: the
    hashes are reset per task and generation) a design of an earlier generation may be proposed
-   again; the harness answers it free from the run's records. ``novelty = "run"`` instead
-   rejects every design already told back for the task. Generation 0 uses the untrained model
+   again; the harness answers it free from the run's records (``novelty = "generation"``).
+   The default, ``novelty = "run"`` (ours), rejects every design already told back for the
+   task: under sharp selection the model reproduces its best designs so exactly that most
+   released-rule proposals repeat, and a run needs several times its planned generations. Generation 0 uses the untrained model
    and no exploration quota (the released code enforces none there). Candidates come task by
    task, in ``self.tasks`` order; how each task's population was found (model samples,
    random fills, fallback queries and the designs they gave) is recorded per generation and
@@ -43,7 +45,9 @@ scale: tau 1.5 was chosen for Evolution Gym's rewards (about 0 to 10), and on ``
 alike on any scale (docs/fidelity.md, "Selection pressure and fitness scale"): ``rank`` scores
 each design by the normal quantile of its rank in the pool, ``standardised`` by its z-score,
 both scaled to ``selection_spread``, the paper preset's measured fitness spread, so that tau
-selects as strongly as the paper's tau does on the paper's fitness.
+selects as strongly as the paper's tau does on the paper's fitness. The default is ``rank``
+(ours, chosen by measurement: docs/fidelity.md); ``--param selection=raw --param
+novelty=generation`` is the paper's and the released code's rule.
 
 Known behaviour: the hidden weights and biases start at N(0, 0.001^2) (the released code's
 ``normal_(0, 0.001)``; reading 0.001 as a variance gives 0.032, settable). So small, they make
@@ -86,7 +90,7 @@ from morphbench.optimizers._morphvae_rebalance import Proposal, propose_populati
 from morphbench.optimizers._morphvae_schedule import (
     batch_size,
     exploration_quota,
-    RAW,
+    RANK,
     REFERENCE_SPREAD,
     SELECTIONS,
     selection_probabilities,
@@ -97,11 +101,15 @@ from morphbench.threads import single_threaded_torch
 
 TORCH_SEED_OFFSET = 0x5EED
 """Added to the run seed for the torch generator, so numpy and torch streams differ."""
-DEFAULT_SELECTION = RAW
-"""The default ``selection``: the paper's raw fitness, until the measurement of the scale-free
-rules in docs/fidelity.md ("Selection pressure and fitness scale") is complete."""
+DEFAULT_SELECTION = RANK
+"""The default ``selection`` (ours): normal scores of the fitness ranks, the rule that selected as
+the paper's does on the paper preset's spread on every task measured, blind to outliers, and
+searched best on ``sine`` (docs/fidelity.md, "Selection pressure and fitness scale"). ``raw`` is
+the paper's rule."""
 NOVELTY = ("generation", "run")
 """Choices of the ``novelty`` parameter: the released code's (within a generation) first."""
+DEFAULT_NOVELTY = "run"
+"""The default ``novelty`` (ours): no design told back earlier in the run is proposed again."""
 
 
 def _parameters(tau: float, rebalance: bool) -> dict[str, Param]:
@@ -135,7 +143,7 @@ def _parameters(tau: float, rebalance: bool) -> dict[str, Param]:
             1000, "further model queries filling an unmet exploitation quota before random designs do", 0, 1_000_000
         ),
         "novelty": Param(
-            "generation", "designs refused as repeats: those chosen earlier in the generation, or every one told back in the run",
+            DEFAULT_NOVELTY, "designs refused as repeats: those chosen earlier in the generation, or every one told back in the run",
             choices=NOVELTY,
         ),
         "updates_first": Param(50, "m_0: Adam steps after generation 0", 0, 1_000_000),
@@ -363,14 +371,14 @@ class MorphVAE(Optimizer):
 
 
 class MorphVAEH(MorphVAE):
-    """MorphVAE-H (high performance): tau = 1.5, no exploration-exploitation rebalancing."""
+    """MorphVAE-H (high performance): tau = 1.5, no exploration-exploitation rebalancing; rank selection."""
 
     name: ClassVar[str] = "morphvae-h"
     parameters: ClassVar[Mapping[str, Param]] = _parameters(tau=1.5, rebalance=False)
 
 
 class MorphVAEB(MorphVAE):
-    """MorphVAE-B (biodiversity): tau = 0.7 with exploration-exploitation rebalancing (s = 0.75)."""
+    """MorphVAE-B (biodiversity): tau = 0.7 with exploration-exploitation rebalancing (s = 0.75); rank selection."""
 
     name: ClassVar[str] = "morphvae-b"
     parameters: ClassVar[Mapping[str, Param]] = _parameters(tau=0.7, rebalance=True)

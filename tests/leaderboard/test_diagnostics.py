@@ -65,8 +65,8 @@ def test_each_method_gets_one_panel_per_key_and_one_line_per_task_with_the_media
     dataset = load_stores([morphvae_store])
     [result] = analyse(dataset)
     found = method_diagnostics(result)
-    assert list(found) == ["morphvae-h (selection raw)"]  # random search reported nothing
-    morphvae = found["morphvae-h (selection raw)"]
+    assert list(found) == ["morphvae-h (selection rank)"]  # random search reported nothing
+    morphvae = found["morphvae-h (selection rank)"]
     assert morphvae.runs == 2
     ess = morphvae.panels["selection_ess_share"]
     assert [line.label for line in ess] == TASKS
@@ -82,7 +82,7 @@ def test_each_method_gets_one_panel_per_key_and_one_line_per_task_with_the_media
 
 def test_a_figure_has_one_panel_per_key(morphvae_store: Path, tmp_path: Path) -> None:
     [result] = analyse(load_stores([morphvae_store]))
-    morphvae = method_diagnostics(result)["morphvae-h (selection raw)"]
+    morphvae = method_diagnostics(result)["morphvae-h (selection rank)"]
     figure = diagnostics_figure(morphvae, result)
     titles = [ax.get_title() for ax in figure.axes if ax.get_visible()]
     assert titles == list(morphvae.panels)
@@ -160,4 +160,4 @@ def test_a_store_with_damaged_diagnostics_is_read_and_reported_with_a_note_per_p
     assert "9 diagnostic entries with data that is not a JSON object" not in notes  # counted per kind
     assert all(note.startswith(f"damaged.sqlite: run {victim.run_id}:") for note in dataset.notes)
     [result] = analyse(dataset)
-    assert "good" in method_diagnostics(result)["morphvae-h (selection raw)"].panels
+    assert "good" in method_diagnostics(result)["morphvae-h (selection rank)"].panels

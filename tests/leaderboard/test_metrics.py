@@ -220,4 +220,12 @@ def test_a_methods_selection_rule_is_named_in_its_label_even_without_sibling_var
     alone = [Method("morphvae-h", '{"selection":"rank","tau":1.5}'), Method("ga", '{"rate":0.1}')]
     assert list(method_labels(alone).values()) == ["morphvae-h (selection rank)", "ga"]
     both = [Method("morphvae-h", '{"selection":"rank","tau":1.5}'), Method("morphvae-h", '{"selection":"raw","tau":1.5}')]
-    assert list(method_labels(both).values()) == ["morphvae-h (selection rank, tau 1.5)", "morphvae-h (selection raw, tau 1.5)"]
+    assert list(method_labels(both).values()) == ["morphvae-h (selection rank)", "morphvae-h (selection raw)"]
+
+
+def test_variants_are_labelled_by_the_parameters_that_differ_between_them():
+    from morphbench.leaderboard.loading import Method
+    from morphbench.leaderboard.metrics import method_labels
+
+    variants = [Method("ga", '{"batch":25,"rate":0.1}'), Method("ga", '{"batch":25,"rate":0.5}'), Method("ga", '{"batch":25}')]
+    assert list(method_labels(variants).values()) == ["ga (rate 0.1)", "ga (rate 0.5)", "ga (defaults)"]

@@ -350,7 +350,10 @@ def test_variants_are_registered_with_the_papers_defaults() -> None:
     assert b["similarity_threshold"].default == 0.75 and b["exploration_share"].default == 0.5
     assert (h["population"].default, h["learning_rate"].default, h["adam_beta1"].default) == (25, 1e-4, 0.95)
     assert (h["updates_first"].default, h["updates_last"].default, h["max_queries"].default) == (50, 250, 16)
-    assert h["novelty"].default == b["novelty"].default == "generation"
+    # ours, by measurement (docs/fidelity.md): rank selection at the paper preset's spread, no repeats in a run
+    assert h["selection"].default == b["selection"].default == RANK
+    assert h["selection_spread"].default == b["selection_spread"].default == REFERENCE_SPREAD
+    assert h["novelty"].default == b["novelty"].default == "run"
     assert MorphVAEH(SPACE, ["A"], 0).planned_generations == 40  # 1000 / 25
     assert MorphVAEH(SPACE, ["A"], 0, budget=200).planned_generations == 8
     with pytest.raises(ParameterError, match="unknown parameter 'temperature'"):
@@ -370,15 +373,16 @@ def test_every_generation_asks_p_valid_designs_per_task_unique_within_it(variant
     assert all(entry.updates == 5 + (10 - 5) * entry.generation // 5 for entry in log if entry.generation < 6)
 
 
-def test_a_design_of_an_earlier_generation_may_be_proposed_again_and_enters_the_pool_again(tmp_path: Path) -> None:
+def test_under_the_released_novelty_rule_a_design_of_an_earlier_generation_is_proposed_again(tmp_path: Path) -> None:
     # 1 x 2 designs: 16 valid ones, so the untrained model soon proposes earlier designs again.
-    again = run("morphvae-h", ["Match-v0"], 0, 16, tmp_path / "g.sqlite", shape=(1, 2), population=8, **SMALL)
+    again = run("morphvae-h", ["Match-v0"], 0, 16, tmp_path / "g.sqlite", shape=(1, 2), population=8,
+                novelty="generation", **SMALL)
     assert again.cached() > 0, "repeats of earlier generations are asked and answered from the records"
     for told in again.watch.tells:
         assert len({again.space.encode(r.design) for r in told}) == len(told), "unique within a generation"
     valid_told = sum(r.valid for told in again.watch.tells for r in told)
     assert again.optimizer.records.pool_size("Match-v0") == valid_told
-    never = run("morphvae-h", ["Match-v0"], 0, 16, tmp_path / "r.sqlite", shape=(1, 2), population=8, novelty="run", **SMALL)
+    never = run("morphvae-h", ["Match-v0"], 0, 16, tmp_path / "r.sqlite", shape=(1, 2), population=8, **SMALL)  # default
     assert never.cached() == 0 and never.summary.generations == 2
 
 
