@@ -60,12 +60,18 @@ class ReferenceMismatchError(StoreError):
     """The user's runs cannot be placed into the reference: it holds no runs of their key or task version."""
 
 
+PARTIAL_MARK = "PARTIAL table"
+"""Added to the label of every method of a reference table that misses some method, task or seed."""
+
+
 def load_reference(labelled: bool) -> tuple[Dataset, Manifest]:
     """The shipped reference as a dataset, and its manifest.
 
     Args:
         labelled: label the reference's methods with their source (``[reference 0.2.0]``), as
-            when they stand beside a user's methods.
+            when they stand beside a user's methods. The methods of a partial table carry
+            :data:`PARTIAL_MARK` in their label either way (``[reference 0.2.0, PARTIAL table]``),
+            so every table, figure and file that names them says so.
 
     Raises:
         NoReferenceError: no reference ships with this install.
@@ -73,9 +79,13 @@ def load_reference(labelled: bool) -> tuple[Dataset, Manifest]:
     """
     path, manifest = reference_store()
     dataset = load_stores([path])
-    if labelled:
-        for run in dataset.runs:
-            run.source = manifest.source
+    partial = {shape.key for shape in manifest.keys if not shape.complete}
+    for run in dataset.runs:
+        marks = [manifest.source] if labelled else []
+        if run.key.label() in partial:
+            marks.append(PARTIAL_MARK)
+        if marks:
+            run.source = ", ".join(marks)
     return dataset, manifest
 
 

@@ -103,6 +103,24 @@ def test_a_partial_table_is_refused_unless_asked_for_and_then_labelled_partial(
     assert "(PARTIAL: 2 cell(s) without a complete run" in capsys.readouterr().out
 
 
+def test_every_method_of_a_partial_table_is_labelled_partial_wherever_it_is_shown(
+        tmp_path: Path, monkeypatch: pytest.MonkeyPatch, capsys: pytest.CaptureFixture[str]) -> None:
+    from morphbench.leaderboard.metrics import method_labels
+    from morphbench.leaderboard.reference_table import load_reference
+    from morphbench.reference import FOLDER_VARIABLE
+
+    store = tmp_path / "table.sqlite"
+    write_table(store, seeds=(0,))
+    write_table(store, optimizers=("random",), seeds=(1,))
+    assert bench("reference", "pack", store, "--out", tmp_path / "out", "--partial") == 0
+    monkeypatch.setenv(FOLDER_VARIABLE, str(tmp_path / "out"))
+    for labelled, expected in ((True, "ga [reference 0.1.0, PARTIAL table]"), (False, "ga [PARTIAL table]")):
+        dataset, _ = load_reference(labelled)  # the test store's runs record morphbench 0.1.0
+        labels = method_labels([run.method for run in dataset.runs])
+        assert expected in labels.values(), labels
+        assert all("PARTIAL table" in label for label in labels.values())
+
+
 def test_the_real_tiny_reference_has_the_shape_of_its_runs(real_reference: Path, capsys: pytest.CaptureFixture[str]) -> None:
     assert bench("reference", "shape", "--evaluations", 3) == 0
     out = capsys.readouterr().out
