@@ -78,7 +78,7 @@ def pool() -> Iterator[ProcessExecutor]:
         yield executor
 
 
-@pytest.mark.parametrize("kind, concurrent_runs", [("process", None), ("inline", 4)])
+@pytest.mark.parametrize("kind, concurrent_runs", [("process", None), ("process", 2), ("inline", 4)])
 def test_runs_run_together_give_the_records_each_gets_alone(tmp_path: Path, alone, pool, kind: str, concurrent_runs) -> None:
     events = Events()
     executor = pool if kind == "process" else InlineExecutor()
@@ -86,7 +86,8 @@ def test_runs_run_together_give_the_records_each_gets_alone(tmp_path: Path, alon
         summaries = execute(plan_runs(**SPECS), store, executor, events, concurrent_runs=concurrent_runs)
     assert [s.status for s in summaries] == ["finished"] * 8
     assert [s.spec for s in summaries] == plan_runs(**SPECS)  # summaries in spec order
-    assert events.most_open() >= 2  # generations of several runs were in flight at once
+    if concurrent_runs is not None:  # by default how many open depends on when outcomes arrive
+        assert events.most_open() == concurrent_runs  # generations of several runs were in flight at once
     assert table(tmp_path / "together.sqlite") == alone
 
 
@@ -95,7 +96,9 @@ def test_open_runs_are_bounded_by_the_workers_or_the_given_number(tmp_path: Path
         events = Events()
         with RunStore(tmp_path / f"{concurrent_runs}.sqlite") as store:
             execute(plan_runs(**{**SPECS, "seeds": [0]}), store, pool, events, concurrent_runs=concurrent_runs)
-        assert events.most_open() == most
+        assert 1 <= events.most_open() <= most
+        if concurrent_runs is not None:
+            assert events.most_open() == most
 
 
 class InterruptAt(Events):
@@ -118,8 +121,8 @@ def test_an_interruption_leaves_every_open_run_resumable_to_the_same_records(tmp
     with RunStore(path) as store:
         interrupter = InterruptAt(90)
         with pytest.raises(KeyboardInterrupt):
-            execute(specs, store, executor, interrupter)
-        assert interrupter.most_open() >= 2
+            execute(specs, store, executor, interrupter, concurrent_runs=2)
+        assert interrupter.most_open() == 2
         runs = store.runs()
         assert all(run.owner is None for run in runs)  # every lease released: a rerun takes them at once
         partial = [run for run in runs if run.status == "running" and 0 < len(store.evaluations(run.run_id)) < 40]
