@@ -2,8 +2,8 @@
 
     python scripts/search_progress.py [STORE ...]   (default: studies/morphvae-selection.sqlite)
 
-For each run (labelled by optimizer and the parameters that differ between the store's runs of
-that optimizer) and task it prints, as a Markdown table, the best fitness after
+For each run (labelled as the leaderboard labels its method: the optimizer and the parameters
+that differ between its variants) and task it prints, as a Markdown table, the best fitness after
 :data:`CHECKPOINTS` evaluations, the evaluations recorded, and whether the best improved after
 the :data:`LATE` th evaluation (what issue 20's acceptance asks of MorphVAE). Runs are read the
 way the leaderboard reads untrusted stores (:func:`morphbench.leaderboard.loading.read_store`).
@@ -12,13 +12,12 @@ way the leaderboard reads untrusted stores (:func:`morphbench.leaderboard.loadin
 from __future__ import annotations
 
 import argparse
-import json
 from pathlib import Path
 
 import numpy as np
 
 from morphbench.leaderboard.loading import Run, read_store
-from morphbench.leaderboard.metrics import best_so_far
+from morphbench.leaderboard.metrics import best_so_far, method_labels
 
 DEFAULT_STORE = Path("studies") / "morphvae-selection.sqlite"
 CHECKPOINTS = (100, 250, 500, 750, 1000)
@@ -28,16 +27,9 @@ LATE = 500
 
 
 def _labels(runs: list[Run]) -> dict[str, str]:
-    """Run id -> optimizer plus the parameters that vary among the store's runs of that optimizer."""
-    params = {run.run_id: dict(run.record.spec.optimizer_params) for run in runs}
-    labels = {}
-    for run in runs:
-        optimizer = run.record.spec.optimizer
-        siblings = [params[r.run_id] for r in runs if r.record.spec.optimizer == optimizer]
-        varying = sorted(k for k in params[run.run_id] if len({json.dumps(s.get(k)) for s in siblings}) > 1)
-        shown = ", ".join(f"{k}={params[run.run_id][k]}" for k in varying)
-        labels[run.run_id] = f"{optimizer} ({shown})" if shown else optimizer
-    return labels
+    """Run id -> the leaderboard's label of its method (the parameters that tell variants apart)."""
+    labels = method_labels([run.method for run in runs])
+    return {run.run_id: labels[run.method] for run in runs}
 
 
 def _cell(value: float) -> str:

@@ -26,6 +26,6 @@ def test_best_so_far_at_each_checkpoint_and_late_improvement(tmp_path: Path, cap
     write_run(store, "ga", {"Walker-v0": flat_after_first}, optimizer_params={"rate": 0.5})
     write_run(store, "random", {"Walker-v0": climbing[:300]}, budget=1000, status="running")
     rows = {row[0]: row for row in _table(capsys, store)}
-    assert rows["ga (rate=0.1)"][3:] == ["600", "99.000", "249.000", "499.000", "-", "-", "yes"]
-    assert rows["ga (rate=0.5)"][3:] == ["600", "5.000", "5.000", "5.000", "-", "-", "no"]
+    assert rows["ga (rate 0.1)"][3:] == ["600", "99.000", "249.000", "499.000", "-", "-", "yes"]
+    assert rows["ga (rate 0.5)"][3:] == ["600", "5.000", "5.000", "5.000", "-", "-", "no"]
     assert rows["random"][1:] == ["running", "Walker-v0", "300", "99.000", "249.000", "-", "-", "-", "-"]
