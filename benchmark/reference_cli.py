@@ -5,7 +5,8 @@
     bench reference headline [--out FILE] [--site URL]
 
 ``pack`` checks a finished store (only finished runs, one comparison key per protocol, one
-version per task, complete tables unless ``--partial``), measures each key's shape and writes
+version per task, complete tables; with ``--partial`` a table may miss cells and unfinished
+runs are left out of the shipped copy, the store itself untouched), measures each key's shape and writes
 the compressed store and its manifest into the package's reference folder (or ``--out``): the
 files to commit. ``shape`` prints the shipped reference's shape, measured from its records, and
 exits 1 unless every key is complete with N evaluations per run and matches the manifest.
@@ -37,7 +38,7 @@ def _refuse(command: str, message: str) -> int:
 
 def _pack(args: argparse.Namespace) -> int:
     from morphbench.leaderboard.loading import load_stores
-    from morphbench.leaderboard.reference_table import dataset_counts, key_shapes, shipping_problems
+    from morphbench.leaderboard.reference_table import dataset_counts, key_shapes, shipping_problems, unfinished_runs
 
     try:
         dataset = load_stores([args.store])
@@ -46,7 +47,11 @@ def _pack(args: argparse.Namespace) -> int:
             for problem in problems:
                 print(f"bench reference pack: {args.store}: {problem}", file=sys.stderr)
             return EXIT_REFUSED
-        manifest = pack_store(args.store, args.out, key_shapes(dataset_counts(dataset)))
+        left_out = unfinished_runs(dataset) if args.partial else {}
+        for why in left_out.values():
+            print(f"left out: {why}")
+        shipped = [(record, counts) for record, counts in dataset_counts(dataset) if record.run_id not in left_out]
+        manifest = pack_store(args.store, args.out, key_shapes(shipped), tuple(left_out))
         reference_store(args.out)  # unpacks what was written and checks its hash
     except StoreError as error:
         return _refuse("pack", str(error))
@@ -115,7 +120,8 @@ def register_commands(commands: Any) -> None:
     pack.add_argument("--out", type=Path, default=PACKAGE_FOLDER, metavar="DIR",
                       help=f"the reference folder (default: the package's, {PACKAGE_FOLDER})")
     pack.add_argument("--partial", action="store_true",
-                      help="ship tables that miss some method, task or seed, labelled partial in every output")
+                      help="ship tables that miss some method, task or seed, labelled partial in every output; "
+                           "unfinished runs are left out of the shipped copy")
     pack.set_defaults(func=_pack)
     shape = actions.add_parser("shape", help="the reference's methods x tasks x seeds x evaluations, and its row counts")
     shape.add_argument("--evaluations", type=_at_least_one, default=REFERENCE_BUDGET, metavar="N",

@@ -39,7 +39,7 @@ import json
 import os
 import sqlite3
 import time
-from collections.abc import Callable, Iterator, Mapping, Sequence
+from collections.abc import Callable, Iterable, Iterator, Mapping, Sequence
 from contextlib import contextmanager
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
@@ -540,6 +540,19 @@ class RunStore:
         """Give up the lease of an unfinished run (it stays ``running`` and can be resumed)."""
         with self._write():
             self._db.execute("UPDATE runs SET owner=NULL, heartbeat=NULL WHERE run_id=? AND owner=?", (run_id, owner))
+
+    def remove_runs(self, run_ids: Iterable[str]) -> None:
+        """Delete the runs and everything recorded for them, in one transaction.
+
+        Only for a copy made to be trimmed (``bench reference pack --partial`` leaves unfinished
+        runs out of the copy it ships); no command removes runs from a user's store.
+        """
+        ids = [(run_id,) for run_id in run_ids]
+        with self._write():
+            for table, columns in EXPECTED_COLUMNS.items():
+                if "run_id" in columns and table != "runs":
+                    self._db.executemany(f"DELETE FROM {table} WHERE run_id=?", ids)
+            self._db.executemany("DELETE FROM runs WHERE run_id=?", ids)
 
     # evaluations ------------------------------------------------------------------------------
 

@@ -124,17 +124,27 @@ def key_shapes(runs: Sequence[RunCounts]) -> tuple[KeyShape, ...]:
     return tuple(shapes)
 
 
+def unfinished_runs(dataset: Dataset) -> dict[str, str]:
+    """The runs of the dataset that are not finished (running, failed, stalled before their budget):
+    run id -> a sentence naming the run and its state. A reference ships only finished runs."""
+    found = {e.record.run_id: f"run {e.record.run_id} ({e.record.spec.label()}, {e.record.spec.protocol}) is {e.why}"
+             for e in dataset.excluded}
+    found |= {run.run_id: f"run {run.run_id} ({run.record.spec.label()}, {run.record.spec.protocol}) stalled before "
+              "its budget" for run in dataset.runs if run.record.status != "finished"}
+    return found
+
+
 def shipping_problems(dataset: Dataset, allow_partial: bool = False) -> list[str]:
     """What keeps the dataset from being shipped as the reference, one sentence each (empty: nothing).
 
     Args:
         dataset: the store to ship, loaded.
-        allow_partial: accept keys whose table is partial (some method, task or seed missing).
+        allow_partial: accept keys whose table is partial (some method, task or seed missing);
+            the :func:`unfinished_runs` are then left out of the shipped copy, not refused.
     """
-    problems = [f"run {e.record.run_id} ({e.record.spec.label()}, {e.record.spec.protocol}) is {e.why}: finish it "
-                "(rerun its bench run command) or remove it" for e in dataset.excluded]
-    problems += [f"run {run.run_id} ({run.record.spec.label()}, {run.record.spec.protocol}) stalled before its budget: "
-                 "only finished runs are shipped" for run in dataset.runs if run.record.status != "finished"]
+    problems = [] if allow_partial else [
+        f"{why}: only finished runs are shipped; finish it (rerun its bench run command), or pack with --partial "
+        "to leave it out" for why in unfinished_runs(dataset).values()]
     by_protocol: dict[str, list[ComparisonKey]] = {}
     for key in dataset.keys():
         by_protocol.setdefault(key.protocol, []).append(key)

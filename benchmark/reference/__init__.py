@@ -32,6 +32,7 @@ import os
 import sqlite3
 import tempfile
 import time
+from collections.abc import Sequence
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
 
@@ -249,10 +250,11 @@ def reference_store(folder: Path | None = None) -> tuple[Path, Manifest]:
     return target, manifest
 
 
-def compact_copy(source: Path, target: Path) -> int:
+def compact_copy(source: Path, target: Path, leave_out: Sequence[str] = ()) -> int:
     """Copy the store at ``source`` to ``target`` compactly: backup, ``VACUUM``, rollback journal.
 
-    The copy keeps every table and record; its size in bytes is returned.
+    The copy keeps every table and record but those of the runs ``leave_out`` names (run ids);
+    its size in bytes is returned. ``source`` is only read.
 
     Raises:
         StoreError: ``source`` is not a readable morphbench store.
@@ -262,32 +264,40 @@ def compact_copy(source: Path, target: Path) -> int:
     writer = sqlite3.connect(target, isolation_level=None)
     try:
         reader.backup(writer)
-        writer.execute("PRAGMA journal_mode=DELETE")
-        writer.execute("VACUUM")
     except sqlite3.DatabaseError as error:
         raise StoreError(f"{source}: cannot be copied ({error})") from error
     finally:
         reader.close()
         writer.close()
+    if leave_out:
+        with RunStore(target) as copy:
+            copy.remove_runs(leave_out)
+    compactor = sqlite3.connect(target, isolation_level=None)
+    try:
+        compactor.execute("PRAGMA journal_mode=DELETE")
+        compactor.execute("VACUUM")
+    finally:
+        compactor.close()
     return target.stat().st_size
 
 
-def pack_store(source: Path, folder: Path, keys: tuple[KeyShape, ...]) -> Manifest:
+def pack_store(source: Path, folder: Path, keys: tuple[KeyShape, ...], leave_out: Sequence[str] = ()) -> Manifest:
     """Write the compact, compressed copy of the store at ``source`` and its manifest into ``folder``.
 
-    The caller has checked the store (:func:`morphbench.leaderboard.reference_table.shipping_problems`)
-    and measured ``keys``. An earlier reference in ``folder`` is replaced only once the new one
-    is complete.
+    The caller has checked the store (:func:`morphbench.leaderboard.reference_table.shipping_problems`),
+    chosen the runs to ``leave_out`` of the copy (run ids: the unfinished runs of a partial
+    table) and measured ``keys`` without them. An earlier reference in ``folder`` is replaced
+    only once the new one is complete.
 
     Raises:
         StoreError: ``source`` is not a readable morphbench store.
     """
     folder.mkdir(parents=True, exist_ok=True)
     with RunStore(source, readonly=True) as store:
-        runs = store.runs()
+        runs = [run for run in store.runs() if run.run_id not in leave_out]
     with tempfile.TemporaryDirectory(dir=folder, prefix=".pack-") as scratch:
         plain = Path(scratch) / "reference.sqlite"
-        size = compact_copy(source, plain)
+        size = compact_copy(source, plain, leave_out)
         digest = hashlib.sha256()
         packed = Path(scratch) / STORE_FILE
         with plain.open("rb") as data, lzma.open(packed, "wb", preset=XZ_PRESET) as out:

@@ -70,8 +70,31 @@ def test_packing_refuses_a_run_that_has_not_finished(tmp_path: Path, capsys: pyt
     write_table(store)
     spec = write_run(store, "bo", {"Walker-v0": [0.5]}, budget=BUDGET, status="running")
     err = refusal(capsys, "reference", "pack", store, "--out", tmp_path / "out")
-    assert f"run {spec.run_id} (bo on Walker-v0 seed 0, sine) is status running: finish it" in err
+    assert f"run {spec.run_id} (bo on Walker-v0 seed 0, sine) is status running: only finished runs are shipped" in err
+    assert "--partial to leave it out" in err
     assert not (tmp_path / "out" / STORE_FILE).exists()
+
+
+def test_a_partial_pack_leaves_unfinished_runs_out_of_the_shipped_copy_and_keeps_them_in_the_store(
+        tmp_path: Path, monkeypatch: pytest.MonkeyPatch, capsys: pytest.CaptureFixture[str]) -> None:
+    from morphbench.reference import FOLDER_VARIABLE
+
+    store = tmp_path / "table.sqlite"
+    write_table(store)
+    spec = write_run(store, "bo", {"Walker-v0": [0.5]}, budget=BUDGET, status="running")
+    with RunStore(store) as runs:
+        runs.add_diagnostics(spec.run_id, 0, "Walker-v0", {"ess": 0.5})
+    assert bench("reference", "pack", store, "--out", tmp_path / "out", "--partial") == 0
+    out = capsys.readouterr().out
+    assert f"left out: run {spec.run_id} (bo on Walker-v0 seed 0, sine) is status running" in out
+    assert "2 methods x 2 tasks x 2 seeds" in out and "(complete)" in out
+    monkeypatch.setenv(FOLDER_VARIABLE, str(tmp_path / "out"))
+    shipped, _ = reference_store()
+    with RunStore(shipped, readonly=True) as copy, RunStore(store, readonly=True) as original:
+        assert spec.run_id not in {r.run_id for r in copy.runs()}
+        assert copy.evaluations(spec.run_id) == [] and copy.diagnostics(spec.run_id) == []
+        assert len(copy.runs()) == 8 and len(original.runs()) == 9
+        assert len(original.evaluations(spec.run_id)) == 1 and original.diagnostics(spec.run_id)
 
 
 def test_packing_refuses_a_protocol_with_runs_of_two_budgets(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
