@@ -1,9 +1,10 @@
 """`bench verify --reference`: the shipped reference re-simulated on a sample, like any store.
 
-The tests on the reference that ships with this install run only when one ships (until it is
-computed, none does): the fast one verifies a sample of one random-search run of each `sine`
-table (the cheapest protocol; every run's records are checked against the rules), and the slow
-one is the acceptance check `bench verify --reference --sample 5` over every run.
+The tests on the reference that ships with this install run only when one ships: its row counts
+are its finished cells times 1000 (and, once no table is partial, `bench reference shape`
+passes); the fast one verifies a sample of one random-search run of each `sine` table (the
+cheapest protocol; every run's records are checked against the rules), and the slow one is the
+acceptance check `bench verify --reference --sample 5` over every run.
 """
 
 from __future__ import annotations
@@ -12,12 +13,21 @@ from pathlib import Path
 
 import pytest
 
-from morphbench.reference import CACHE_VARIABLE, FOLDER_VARIABLE, MANIFEST_FILE, PACKAGE_FOLDER, REFERENCE_BUDGET
+from morphbench.reference import (
+    CACHE_VARIABLE,
+    FOLDER_VARIABLE,
+    MANIFEST_FILE,
+    PACKAGE_FOLDER,
+    REFERENCE_BUDGET,
+    load_manifest,
+)
 from morphbench.store import RunStore
 from tests.verify._stores import bench
 
 SHIPS = (PACKAGE_FOLDER / MANIFEST_FILE).is_file()
 needs_shipped = pytest.mark.skipif(not SHIPS, reason="no reference ships with this install yet")
+SHIPS_COMPLETE = SHIPS and all(shape.complete for shape in load_manifest(PACKAGE_FOLDER).keys)
+needs_complete = pytest.mark.skipif(not SHIPS_COMPLETE, reason="the shipped reference is partial (still being computed)")
 
 
 def test_the_packed_reference_verifies_on_a_sample(real_reference: Path, capsys: pytest.CaptureFixture[str]) -> None:
@@ -47,6 +57,18 @@ def shipped(tmp_path_factory: pytest.TempPathFactory, monkeypatch: pytest.Monkey
 
 
 @needs_shipped
+def test_the_shipped_references_row_counts_are_its_finished_cells_times_the_papers_budget(shipped: Path) -> None:
+    from morphbench.leaderboard.reference_table import key_shapes, store_counts
+
+    measured = key_shapes(store_counts(shipped))
+    assert measured == load_manifest(PACKAGE_FOLDER).keys
+    for shape in measured:
+        cells = len(shape.methods) * len(shape.tasks) * len(shape.seeds)
+        assert shape.evaluations == REFERENCE_BUDGET, shape.key
+        assert shape.rows == (cells - len(shape.missing)) * REFERENCE_BUDGET, shape.describe()
+
+
+@needs_complete
 def test_the_shipped_reference_has_complete_tables_of_the_papers_budget(shipped: Path) -> None:
     assert bench("reference", "shape", "--evaluations", REFERENCE_BUDGET) == 0
 
