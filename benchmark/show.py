@@ -35,6 +35,7 @@ import numpy as np
 
 from morphbench.core import Controller, Episode, parse_shape, run_episode
 from morphbench.design import DesignSpace, InvalidDesignError
+from morphbench.harness import DEFAULT_PROTOCOL
 from morphbench.params import ParameterError, parse_spec
 from morphbench.registry import PROTOCOLS, TASKS, RegistryError
 from morphbench.replay import RecordNotFound, by_design, by_rank, recorded_controller
@@ -43,7 +44,6 @@ from morphbench.tasks.render import CELL_PIXELS, GIF_STRIDE, save_gif, save_png
 from morphbench.tasks.spec import EnvTask
 
 EXIT_OK, EXIT_USAGE = 0, 2
-DEFAULT_PROTOCOL = "sine-es"
 
 
 def register_commands(subparsers: Any) -> None:

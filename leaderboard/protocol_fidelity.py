@@ -24,7 +24,8 @@ The study's result ships with the package (:data:`SHIPPED_STUDY`, written by ``b
 report`` and copied here); :func:`load_study` reads it, or another study file, for the
 leaderboard's tables. Two rules turn a row into a verdict, each defined once here:
 :data:`AGREEMENT_THRESHOLD` (:func:`discriminates`) and :data:`DEFAULT_SPEARMAN_BAR`
-(:func:`is_close`).
+(:func:`is_close`); a third turns the study into the default protocol (:func:`evidence_default`,
+which :data:`morphbench.harness.DEFAULT_PROTOCOL` is tested to follow).
 """
 
 from __future__ import annotations
@@ -509,6 +510,42 @@ def is_close(row: Agreement | None) -> bool:
     return row is not None and row.spearman is not None and row.spearman >= DEFAULT_SPEARMAN_BAR
 
 
+def evidence_default(study: Study) -> str | None:
+    """The protocol the study's evidence makes the default: the cheapest of those close to the
+    reference (:func:`is_close`) on most of the study's tasks (more than half of them), or ``None``
+    when no protocol is.
+
+    "Cheapest" is the fewest environment steps per design, the mean over the protocol's rows: the
+    count the study records for every evaluation, the same on any machine (CPU seconds follow
+    it, but depend on the machine and, for evaluations recorded before store schema 3, are wall
+    times). A task the reference has not scored counts as not close. Ties keep the study's order.
+    """
+    tasks = {row.task for row in study.rows}
+    best: tuple[float, str] | None = None
+    for protocol in dict.fromkeys(row.protocol for row in study.rows if row.protocol != study.reference):
+        rows = [row for row in study.rows if row.protocol == protocol]
+        steps = [row.env_steps for row in rows if row.env_steps is not None]
+        if 2 * sum(is_close(row) for row in rows) <= len(tasks) or not steps:
+            continue
+        cost = float(np.mean(steps))
+        if best is None or cost < best[0]:
+            best = (cost, protocol)
+    return None if best is None else best[1]
+
+
+def evidence_sentence(study: Study) -> str:
+    """One sentence: which protocol the rule of :func:`evidence_default` chooses, and on how many tasks it is close."""
+    chosen = evidence_default(study)
+    tasks = sorted({row.task for row in study.rows})
+    if chosen is None:
+        return (f"No protocol reaches Spearman {DEFAULT_SPEARMAN_BAR} against {study.reference} on most of the "
+                f"{len(tasks)} tasks, so the rule names no default.")
+    close = [row.task for row in study.rows if row.protocol == chosen and is_close(row)]
+    return (f"The default by the rule (the cheapest protocol, in environment steps per design, whose Spearman "
+            f"against {study.reference} reaches {DEFAULT_SPEARMAN_BAR} on most tasks): {chosen}, close on "
+            f"{len(close)} of {len(tasks)} tasks ({', '.join(close)}).")
+
+
 def write_report(
     paths: Sequence[str | os.PathLike[str]], out: str | os.PathLike[str], label: Labeller,
     protocols: Sequence[str], reference: str, result_free: ResultFree | None = None,
@@ -524,6 +561,7 @@ def write_report(
         f"Rank agreement with {reference} on the designs both scored; bootstrap intervals from "
         f"{BOOTSTRAP_RESAMPLES} paired resamples (seed {BOOTSTRAP_SEED}); n/a where fewer than 3 "
         "common designs or a constant fitness.\n\n" + markdown_table(rows, reference)
+        + "\n" + evidence_sentence(Study(reference, tuple(rows), markdown.name)) + "\n"
     )
     data = folder / "protocol-fidelity.json"
     data.write_text(json.dumps(study_data(rows, reference), indent=1, sort_keys=True) + "\n")

@@ -16,14 +16,16 @@ import pytest
 
 from morphbench.cli import main
 from morphbench.executors import InlineExecutor
-from morphbench.harness import execute, plan_runs
+from morphbench.harness import DEFAULT_PROTOCOL, execute, plan_runs
 from morphbench.leaderboard.loading import load_stores
 from morphbench.leaderboard.protocol_fidelity import (
     AGREEMENT_THRESHOLD,
     DEFAULT_SPEARMAN_BAR,
     SHIPPED_STUDY,
     Agreement,
+    Study,
     discriminates,
+    evidence_default,
     is_close,
     load_study,
     study_data,
@@ -179,6 +181,26 @@ def test_the_rule_is_the_lower_bound_against_the_threshold_and_null_is_not_measu
     assert discriminates(replace(base, spearman=None, spearman_low=None, spearman_high=None)) is None
     assert discriminates(None) is None
     assert is_close(base) and not is_close(replace(base, spearman=0.49)) and not is_close(None)
+
+
+def test_the_default_is_the_cheapest_protocol_close_on_most_tasks() -> None:
+    tasks = ("Carrier-v0", "Catcher-v0", "Climber-v0", "Pusher-v0", "UpStepper-v0", "Walker-v0")
+
+    def study(close: dict[str, int], steps: dict[str, float]) -> Study:
+        rows = [replace(_row(task, protocol, "{}", "2", "1", 0.7 if i < close[protocol] else 0.3, 0.1, 0.9),
+                        env_steps=steps[protocol]) for protocol in close for i, task in enumerate(tasks)]
+        rows += [_row(task, "ppo-paper", "{}", "2", "1", 1.0, 1.0, 1.0) for task in tasks]
+        return Study("ppo-paper", tuple(rows), "test")
+
+    steps = {"sine": 500.0, "sine-es": 16000.0, "ars": 16000.0}
+    assert evidence_default(study({"sine": 4, "sine-es": 6, "ars": 6}, steps)) == "sine"
+    assert evidence_default(study({"sine": 3, "sine-es": 6, "ars": 4}, steps)) == "sine-es"  # 3 of 6 is not most
+    assert evidence_default(study({"sine": 3, "sine-es": 3, "ars": 4}, {**steps, "ars": 18000.0})) == "ars"
+    assert evidence_default(study({"sine": 3, "sine-es": 2, "ars": 1}, steps)) is None
+
+
+def test_bench_runs_under_the_protocol_the_shipped_study_chooses() -> None:
+    assert evidence_default(load_study()) == DEFAULT_PROTOCOL
 
 
 def _study_store(path: Path) -> None:
