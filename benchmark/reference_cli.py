@@ -1,13 +1,14 @@
 """The `bench reference` command: pack, check and summarise the reference shipped with morphbench.
 
-    bench reference pack STORE [--out DIR] [--partial]
+    bench reference pack STORE [--out DIR] [--plan reference|present] [--partial]
     bench reference shape [--evaluations N]
     bench reference headline [--out FILE] [--site URL]
 
-``pack`` checks a finished store (only finished runs, one comparison key per protocol, one
-version per task, complete tables; with ``--partial`` a table may miss cells and unfinished
-runs are left out of the shipped copy, the store itself untouched), measures each key's shape and writes
-the compressed store and its manifest into the package's reference folder (or ``--out``): the
+``pack`` checks a finished store (only finished runs, inside the reference's plan unless
+``--plan present``, one comparison key per protocol, one version per task, complete tables;
+with ``--partial`` a table may miss cells and unfinished runs are left out of the shipped copy,
+the store itself untouched), measures each key's shape against the plan and writes the
+compressed store and its manifest into the package's reference folder (or ``--out``): the
 files to commit. ``shape`` prints the shipped reference's shape, measured from its records, and
 exits 1 unless every key is complete with N evaluations per run and matches the manifest.
 ``headline`` writes the README's headline table (Markdown). ``bench leaderboard --reference
@@ -21,12 +22,23 @@ import sys
 from pathlib import Path
 from typing import Any
 
-from morphbench.reference import PACKAGE_FOLDER, REFERENCE_BUDGET, STORE_FILE, manifest_summary, pack_store, reference_store
+from morphbench.reference import (
+    PACKAGE_FOLDER,
+    REFERENCE_BUDGET,
+    REFERENCE_PLAN,
+    STORE_FILE,
+    manifest_summary,
+    pack_store,
+    reference_store,
+)
 from morphbench.store import StoreError
 
 EXIT_OK, EXIT_MISMATCH, EXIT_REFUSED = 0, 1, 2
 SIZE_LIMIT_BYTES = 30_000_000
 """The compressed reference should stay below this (it ships inside the package)."""
+PLANS = ("reference", "present")
+"""``--plan``: the reference's table (:data:`REFERENCE_PLAN`), or the methods, tasks and seeds the store holds."""
+PRESENT_PLAN = PLANS[1]
 DEFAULT_SITE = "docs/site/index.html"
 """Where the headline links to the reference's site (built by ``bench leaderboard --reference --out docs/site``)."""
 
@@ -42,7 +54,8 @@ def _pack(args: argparse.Namespace) -> int:
 
     try:
         dataset = load_stores([args.store])
-        problems = shipping_problems(dataset, args.partial)
+        plan = None if args.plan == PRESENT_PLAN else REFERENCE_PLAN
+        problems = shipping_problems(dataset, plan, args.partial)
         if problems:
             for problem in problems:
                 print(f"bench reference pack: {args.store}: {problem}", file=sys.stderr)
@@ -51,7 +64,7 @@ def _pack(args: argparse.Namespace) -> int:
         for why in left_out.values():
             print(f"left out: {why}")
         shipped = [(record, counts) for record, counts in dataset_counts(dataset) if record.run_id not in left_out]
-        manifest = pack_store(args.store, args.out, key_shapes(shipped), tuple(left_out))
+        manifest = pack_store(args.store, args.out, key_shapes(shipped, plan), plan, tuple(left_out))
         reference_store(args.out)  # unpacks what was written and checks its hash
     except StoreError as error:
         return _refuse("pack", str(error))
@@ -69,7 +82,7 @@ def _shape(args: argparse.Namespace) -> int:
 
     try:
         path, manifest = reference_store()
-        measured = key_shapes(store_counts(path))
+        measured = key_shapes(store_counts(path), manifest.plan)
     except StoreError as error:
         return _refuse("shape", str(error))
     for shape in measured:
@@ -119,6 +132,10 @@ def register_commands(commands: Any) -> None:
     pack.add_argument("store", type=Path, metavar="STORE", help="the run store to ship")
     pack.add_argument("--out", type=Path, default=PACKAGE_FOLDER, metavar="DIR",
                       help=f"the reference folder (default: the package's, {PACKAGE_FOLDER})")
+    pack.add_argument("--plan", choices=PLANS, default=PLANS[0],
+                      help="what a complete table is: the reference's (every built-in optimizer and the MorphVAE-H "
+                           "ablation, the six robot tasks, seeds 0-4; the default), or the methods, tasks and seeds "
+                           "the store holds (a reference of your own)")
     pack.add_argument("--partial", action="store_true",
                       help="ship tables that miss some method, task or seed, labelled partial in every output; "
                            "unfinished runs are left out of the shipped copy")

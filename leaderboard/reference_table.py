@@ -7,12 +7,13 @@ comparison key (:class:`~morphbench.leaderboard.loading.ComparisonKey`: protocol
 parameters, budget, design shape, simulator version) and, within it, per task version (as
 :func:`~morphbench.leaderboard.metrics.task_columns` keeps them apart). So:
 
-* :func:`key_shapes` measures each key of a dataset: methods x tasks x seeds x evaluations per
-  run, the rows recorded against that product, and the (method, task, seed) cells without a
-  complete run;
-* :func:`shipping_problems` names what keeps a store from being shipped: runs not finished, a
-  protocol with runs of several keys, a task with several versions in a key, a partial key
-  (unless partial tables are allowed: they are labelled as such);
+* :func:`key_shapes` measures each key of a dataset against the reference's plan
+  (:data:`morphbench.reference.REFERENCE_PLAN`, or the methods, tasks and seeds it holds):
+  methods x tasks x seeds x evaluations per run, the rows recorded against that product, and
+  the (method, task, seed) cells without a complete run;
+* :func:`shipping_problems` names what keeps a store from being shipped: runs not finished, runs
+  outside the plan, a protocol with runs of several keys, a task with several versions in a
+  key, a partial key (unless partial tables are allowed: they are labelled as such);
 * :func:`place_in_reference` puts the user's runs beside the reference's runs of the same key,
   refusing, in one line naming what differs and the fix, runs of a key or task version the
   reference does not hold; the reference's methods are labelled with their source
@@ -43,7 +44,7 @@ from morphbench.leaderboard.loading import (
 )
 from morphbench.leaderboard.metrics import analyse, method_labels
 from morphbench.leaderboard.summaries import final_best_iqm_table
-from morphbench.reference import KeyShape, Manifest, reference_store
+from morphbench.reference import KeyShape, Manifest, PlannedMethod, ReferencePlan, reference_store
 from morphbench.store import RunRecord, RunStore, StoreError
 
 KEY_FIELDS: dict[str, tuple[str, str]] = {
@@ -106,22 +107,60 @@ def store_counts(path: Path) -> list[RunCounts]:
                 if record.status in RANKED_STATUSES]
 
 
-def key_shapes(runs: Sequence[RunCounts]) -> tuple[KeyShape, ...]:
-    """The shape and row counts of each comparison key of ranked runs, in key order."""
+def key_shapes(runs: Sequence[RunCounts], plan: ReferencePlan | None) -> tuple[KeyShape, ...]:
+    """The shape and row counts of each comparison key of ranked runs, in key order.
+
+    Measured against ``plan`` (its methods x tasks x seeds, each cell needing a run of the key's
+    budget; runs outside it are not counted), or, for ``None``, against the methods, tasks and
+    seeds the runs hold.
+    """
     shapes = []
     for key in sorted({comparison_key(record) for record, _ in runs}):
         of_key = [(record, counts) for record, counts in runs if comparison_key(record) == key]
         labels = method_labels([run_method(record) for record, _ in of_key])
-        tasks = sorted({task for record, _ in of_key for task in record.spec.tasks})
-        seeds = sorted({record.spec.seed for record, _ in of_key})
-        complete = {(labels[run_method(record)], task, record.spec.seed)
-                    for record, counts in of_key for task, n in counts.items() if n == key.budget}
-        missing = tuple(f"{label} on {task} seed {seed}" for label in labels.values() for task in tasks
+        if plan is None:
+            cell_of = {id(record): labels[run_method(record)] for record, _ in of_key}
+            methods = list(labels.values())
+            tasks = sorted({task for record, _ in of_key for task in record.spec.tasks})
+            seeds = sorted({record.spec.seed for record, _ in of_key})
+        else:
+            planned = {id(record): plan.method_of(record.spec.optimizer, record.spec.tasks, record.spec.seed)
+                       for record, _ in of_key}
+            named = {method: labels[run_method(record)] for record, _ in of_key
+                     if (method := planned[id(record)]) is not None}
+            cell_of = {id(record): named[method] for record, _ in of_key if (method := planned[id(record)]) is not None}
+            methods = [named.get(method, plan.describe(method)) for method in plan.methods]
+            tasks, seeds = list(plan.tasks), list(plan.seeds)
+        counted = [(record, counts) for record, counts in of_key if id(record) in cell_of]
+        complete = {(cell_of[id(record)], task, record.spec.seed)
+                    for record, counts in counted for task, n in counts.items() if n == key.budget}
+        missing = tuple(f"{label} on {task} seed {seed}" for label in methods for task in tasks
                         for seed in seeds if (label, task, seed) not in complete)
-        shapes.append(KeyShape(key.label(), tuple(labels.values()), tuple(tasks), tuple(seeds), key.budget,
-                               sum(sum(counts.values()) for _, counts in of_key),
-                               len(labels) * len(tasks) * len(seeds) * key.budget, missing))
+        shapes.append(KeyShape(key.label(), tuple(methods), tuple(tasks), tuple(seeds), key.budget,
+                               sum(sum(counts.values()) for _, counts in counted),
+                               len(methods) * len(tasks) * len(seeds) * key.budget, missing))
     return tuple(shapes)
+
+
+def outside_plan(dataset: Dataset, plan: ReferencePlan) -> list[str]:
+    """The ranked runs a reference of ``plan`` cannot ship, one sentence each: runs outside the plan,
+    and a second variant (other parameters) of a planned method under one comparison key."""
+    problems = []
+    variants: dict[tuple[ComparisonKey, PlannedMethod], set[str]] = {}
+    for run in dataset.runs:
+        spec = run.record.spec
+        method = plan.method_of(spec.optimizer, spec.tasks, spec.seed)
+        if method is None:
+            problems.append(f"run {run.run_id} ({spec.label()}, {spec.protocol}) is outside the reference's plan "
+                            f"({len(plan.methods)} methods on {', '.join(plan.tasks)}, seeds "
+                            f"{', '.join(map(str, plan.seeds))}): remove it, or pack with --plan present")
+            continue
+        params = variants.setdefault((run.key, method), set())
+        params.add(run.method.params)
+        if len(params) == 2:
+            problems.append(f"{plan.describe(method)} has runs of two parameter settings under {run.key.label()}: "
+                            "the reference holds one per planned method; keep the runs at its defaults")
+    return problems
 
 
 def unfinished_runs(dataset: Dataset) -> dict[str, str]:
@@ -134,11 +173,13 @@ def unfinished_runs(dataset: Dataset) -> dict[str, str]:
     return found
 
 
-def shipping_problems(dataset: Dataset, allow_partial: bool = False) -> list[str]:
+def shipping_problems(dataset: Dataset, plan: ReferencePlan | None, allow_partial: bool = False) -> list[str]:
     """What keeps the dataset from being shipped as the reference, one sentence each (empty: nothing).
 
     Args:
         dataset: the store to ship, loaded.
+        plan: the table it is measured against (its runs must lie inside it), or ``None`` for the
+            methods, tasks and seeds it holds.
         allow_partial: accept keys whose table is partial (some method, task or seed missing);
             the :func:`unfinished_runs` are then left out of the shipped copy, not refused.
     """
@@ -158,10 +199,12 @@ def shipping_problems(dataset: Dataset, allow_partial: bool = False) -> list[str
             if len(versions) > 1:
                 problems.append(f"task {task} has runs of versions {', '.join(sorted(versions))} under {key.label()}: "
                                 "keep the runs of one version")
+    if plan is not None:
+        problems += outside_plan(dataset, plan)
     if not allow_partial:
         problems += [f"the table of {shape.key} is partial ({shape.describe().split(' (', 1)[1].rstrip(')')}): "
                      "finish it, or pack with --partial to ship it labelled partial"
-                     for shape in key_shapes(dataset_counts(dataset)) if not shape.complete]
+                     for shape in key_shapes(dataset_counts(dataset), plan) if not shape.complete]
     if not dataset.runs and not dataset.excluded:
         problems.append("the store holds no run")
     return problems

@@ -35,6 +35,7 @@ import time
 from collections.abc import Sequence
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
+from typing import Any
 
 from morphbench.store import RunStore, StoreError
 
@@ -57,6 +58,86 @@ XZ_PRESET = 9 | lzma.PRESET_EXTREME
 PACKAGE_FOLDER = Path(__file__).parent
 """Where the reference is installed with the package."""
 _CHUNK = 1 << 20
+
+
+@dataclass(frozen=True)
+class PlannedMethod:
+    """One method of the reference's plan: an optimizer at its defaults, over all the plan's tasks.
+
+    Attributes:
+        optimizer: the optimizer's registry name.
+        shared: one run serves every task (a multitask optimizer run with ``--task all``); False
+            for one run per task (a single-task optimizer, or a multitask one run on each task
+            alone: the paper's single-task ablation).
+    """
+
+    optimizer: str
+    shared: bool = False
+
+
+@dataclass(frozen=True)
+class ReferencePlan:
+    """The table a reference is meant to hold under each of its protocols: what "complete" means.
+
+    Every (method, task, seed) cell of the plan needs a finished run of the reference's budget;
+    a reference missing some is partial, and a run outside the plan is not shipped.
+
+    Attributes:
+        methods: the planned methods.
+        tasks: the tasks.
+        seeds: the seeds.
+    """
+
+    methods: tuple[PlannedMethod, ...]
+    tasks: tuple[str, ...]
+    seeds: tuple[int, ...]
+
+    def method_of(self, optimizer: str, tasks: Sequence[str], seed: int) -> PlannedMethod | None:
+        """The planned method a run of ``optimizer`` over ``tasks`` with ``seed`` is, or ``None``
+        when the run is outside the plan (another optimizer, task sharing, task or seed)."""
+        method = PlannedMethod(optimizer, len(tasks) > 1)
+        inside = method in self.methods and set(tasks) <= set(self.tasks) and seed in self.seeds
+        return method if inside else None
+
+    def describe(self, method: PlannedMethod) -> str:
+        """A planned method as the tables label a method without runs: ``morphvae-h (1 task)`` for the ablation."""
+        siblings = [m for m in self.methods if m.optimizer == method.optimizer]
+        if len(siblings) == 1:
+            return method.optimizer
+        return method.optimizer + (f" ({len(self.tasks)} tasks)" if method.shared else " (1 task)")
+
+    def to_data(self) -> dict[str, object]:
+        """The plan as JSON data (in the manifest)."""
+        return {"methods": [asdict(m) for m in self.methods], "tasks": list(self.tasks), "seeds": list(self.seeds)}
+
+    @classmethod
+    def from_data(cls, data: Any) -> ReferencePlan:
+        """Read :meth:`to_data`'s form.
+
+        Raises:
+            KeyError, TypeError, ValueError: it is malformed.
+        """
+        methods = tuple(PlannedMethod(str(m["optimizer"]), bool(m["shared"])) for m in data["methods"])
+        return cls(methods, tuple(str(task) for task in data["tasks"]), tuple(int(seed) for seed in data["seeds"]))
+
+
+ROBOT_TASKS = ("Carrier-v0", "Catcher-v0", "Climber-v0", "Pusher-v0", "UpStepper-v0", "Walker-v0")
+"""The paper's six tasks (Evolution Gym's), the reference's columns."""
+REFERENCE_PLAN = ReferencePlan(
+    methods=(
+        PlannedMethod("morphvae-h", shared=True), PlannedMethod("morphvae-b", shared=True), PlannedMethod("random"),
+        PlannedMethod("ga"), PlannedMethod("bo"), PlannedMethod("cppn-neat"), PlannedMethod("se"),
+        PlannedMethod("robogan", shared=True), PlannedMethod("aiea"), PlannedMethod("rfea"),
+        PlannedMethod("morphvae-h", shared=False),
+    ),
+    tasks=ROBOT_TASKS,
+    seeds=(0, 1, 2, 3, 4),
+)
+"""The reference's table under each protocol: every built-in optimizer at its defaults (the
+multitask ones, MorphVAE-H and -B and roboGAN, in one run over the six tasks) and the
+single-task ablation of MorphVAE-H, on the six robot tasks, seeds 0-4, :data:`REFERENCE_BUDGET`
+evaluations per run and task (scripts/reference.sh runs it;
+tests/reference/test_plan.py checks both against the registry)."""
 
 
 class NoReferenceError(StoreError):
@@ -115,6 +196,9 @@ class Manifest:
         packed_at: when it was packed (UTC, ISO 8601).
         packed_from: the file name of the store it was packed from.
         keys: the shape of each comparison key.
+        plan: the table the keys' shapes were measured against (:data:`REFERENCE_PLAN` by
+            default), or ``None`` when they were measured against the methods, tasks and seeds
+            the store holds (``bench reference pack --plan present``).
         format: :data:`FORMAT`.
         format_version: :data:`FORMAT_VERSION`.
     """
@@ -127,6 +211,7 @@ class Manifest:
     packed_at: str
     packed_from: str
     keys: tuple[KeyShape, ...] = field(default_factory=tuple)
+    plan: ReferencePlan | None = None
     format: str = FORMAT
     format_version: int = FORMAT_VERSION
 
@@ -142,7 +227,8 @@ class Manifest:
 
     def to_json(self) -> str:
         """The manifest as indented JSON text."""
-        return json.dumps(asdict(self), indent=2, sort_keys=True) + "\n"
+        data = asdict(self) | {"plan": None if self.plan is None else self.plan.to_data()}
+        return json.dumps(data, indent=2, sort_keys=True) + "\n"
 
     @classmethod
     def from_json(cls, text: str, where: str) -> Manifest:
@@ -163,13 +249,14 @@ class Manifest:
                                   evaluations=int(k["evaluations"]), rows=int(k["rows"]),
                                   expected=int(k["expected"]), missing=tuple(map(str, k.get("missing", ()))))
                          for k in data["keys"])
+            plan = None if data.get("plan") is None else ReferencePlan.from_data(data["plan"])
             sha256 = str(data["sha256"])
             if len(sha256) != 64 or any(c not in "0123456789abcdef" for c in sha256):
                 raise ValueError("sha256 is not 64 hex digits")
             return cls(sha256=sha256, store_bytes=int(data["store_bytes"]), packed_bytes=int(data["packed_bytes"]),
                        morphbench_versions=tuple(map(str, data["morphbench_versions"])),
                        git_revisions=tuple(map(str, data["git_revisions"])), packed_at=str(data["packed_at"]),
-                       packed_from=str(data["packed_from"]), keys=keys)
+                       packed_from=str(data["packed_from"]), keys=keys, plan=plan)
         except (ValueError, KeyError, TypeError) as error:
             raise StoreError(f"{where}: malformed reference manifest ({error})") from error
 
@@ -281,12 +368,13 @@ def compact_copy(source: Path, target: Path, leave_out: Sequence[str] = ()) -> i
     return target.stat().st_size
 
 
-def pack_store(source: Path, folder: Path, keys: tuple[KeyShape, ...], leave_out: Sequence[str] = ()) -> Manifest:
+def pack_store(source: Path, folder: Path, keys: tuple[KeyShape, ...], plan: ReferencePlan | None,
+               leave_out: Sequence[str] = ()) -> Manifest:
     """Write the compact, compressed copy of the store at ``source`` and its manifest into ``folder``.
 
     The caller has checked the store (:func:`morphbench.leaderboard.reference_table.shipping_problems`),
     chosen the runs to ``leave_out`` of the copy (run ids: the unfinished runs of a partial
-    table) and measured ``keys`` without them. An earlier reference in ``folder`` is replaced
+    table) and measured ``keys`` without them, against ``plan``. An earlier reference in ``folder`` is replaced
     only once the new one is complete.
 
     Raises:
@@ -308,7 +396,8 @@ def pack_store(source: Path, folder: Path, keys: tuple[KeyShape, ...], leave_out
             sha256=digest.hexdigest(), store_bytes=size, packed_bytes=packed.stat().st_size,
             morphbench_versions=tuple(sorted({r.provenance.morphbench_version for r in runs})),
             git_revisions=tuple(sorted({r.provenance.git_revision for r in runs})),
-            packed_at=time.strftime("%Y-%m-%dT%H:%M:%SZ", time.gmtime()), packed_from=source.name, keys=keys)
+            packed_at=time.strftime("%Y-%m-%dT%H:%M:%SZ", time.gmtime()), packed_from=source.name, keys=keys,
+            plan=plan)
         (Path(scratch) / MANIFEST_FILE).write_text(manifest.to_json(), encoding="utf-8")
         for name in (STORE_FILE, MANIFEST_FILE):
             os.replace(Path(scratch) / name, folder / name)

@@ -42,7 +42,7 @@ def pack(tmp_path: Path, monkeypatch: pytest.MonkeyPatch, capsys: pytest.Capture
     """``pack(store)``: ``bench reference pack`` into a folder that then is the shipped reference; returns it."""
     def packed(store: Path) -> Path:
         folder = tmp_path / "reference"
-        assert bench("reference", "pack", store, "--out", folder) == 0, capsys.readouterr().err
+        assert bench("reference", "pack", store, "--out", folder, "--plan", "present") == 0, capsys.readouterr().err
         monkeypatch.setenv(FOLDER_VARIABLE, str(folder))
         capsys.readouterr()
         return folder

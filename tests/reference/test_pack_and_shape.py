@@ -69,7 +69,7 @@ def test_packing_refuses_a_run_that_has_not_finished(tmp_path: Path, capsys: pyt
     store = tmp_path / "table.sqlite"
     write_table(store)
     spec = write_run(store, "bo", {"Walker-v0": [0.5]}, budget=BUDGET, status="running")
-    err = refusal(capsys, "reference", "pack", store, "--out", tmp_path / "out")
+    err = refusal(capsys, "reference", "pack", store, "--out", tmp_path / "out", "--plan", "present")
     assert f"run {spec.run_id} (bo on Walker-v0 seed 0, sine) is status running: only finished runs are shipped" in err
     assert "--partial to leave it out" in err
     assert not (tmp_path / "out" / STORE_FILE).exists()
@@ -84,7 +84,7 @@ def test_a_partial_pack_leaves_unfinished_runs_out_of_the_shipped_copy_and_keeps
     spec = write_run(store, "bo", {"Walker-v0": [0.5]}, budget=BUDGET, status="running")
     with RunStore(store) as runs:
         runs.add_diagnostics(spec.run_id, 0, "Walker-v0", {"ess": 0.5})
-    assert bench("reference", "pack", store, "--out", tmp_path / "out", "--partial") == 0
+    assert bench("reference", "pack", store, "--out", tmp_path / "out", "--plan", "present", "--partial") == 0
     out = capsys.readouterr().out
     assert f"left out: run {spec.run_id} (bo on Walker-v0 seed 0, sine) is status running" in out
     assert "2 methods x 2 tasks x 2 seeds" in out and "(complete)" in out
@@ -101,7 +101,7 @@ def test_packing_refuses_a_protocol_with_runs_of_two_budgets(tmp_path: Path, cap
     store = tmp_path / "table.sqlite"
     write_table(store)
     write_table(store, optimizers=("bo",), budget=BUDGET + 1)
-    err = refusal(capsys, "reference", "pack", store, "--out", tmp_path / "out")
+    err = refusal(capsys, "reference", "pack", store, "--out", tmp_path / "out", "--plan", "present")
     assert "protocol sine has runs of 2 comparison keys" in err and "differing in budget" in err
 
 
@@ -111,7 +111,7 @@ def test_packing_refuses_a_task_with_runs_of_two_versions(tmp_path: Path, capsys
     with RunStore(store, readonly=True) as runs:
         first = next(r for r in runs.runs() if r.spec.tasks == ("Walker-v0",))
     set_run_versions(store, first.run_id, task_versions={"Walker-v0": "2"})
-    err = refusal(capsys, "reference", "pack", store, "--out", tmp_path / "out")
+    err = refusal(capsys, "reference", "pack", store, "--out", tmp_path / "out", "--plan", "present")
     assert "task Walker-v0 has runs of versions 2, unknown" in err
 
 
@@ -120,9 +120,9 @@ def test_a_partial_table_is_refused_unless_asked_for_and_then_labelled_partial(
     store = tmp_path / "table.sqlite"
     write_table(store, seeds=(0,))
     write_table(store, optimizers=("random",), seeds=(1,))
-    err = refusal(capsys, "reference", "pack", store, "--out", tmp_path / "out")
+    err = refusal(capsys, "reference", "pack", store, "--out", tmp_path / "out", "--plan", "present")
     assert "is partial" in err and "ga on Climber-v0 seed 1" in err and "--partial" in err
-    assert bench("reference", "pack", store, "--out", tmp_path / "out", "--partial") == 0
+    assert bench("reference", "pack", store, "--out", tmp_path / "out", "--plan", "present", "--partial") == 0
     assert "(PARTIAL: 2 cell(s) without a complete run" in capsys.readouterr().out
 
 
@@ -135,7 +135,7 @@ def test_every_method_of_a_partial_table_is_labelled_partial_wherever_it_is_show
     store = tmp_path / "table.sqlite"
     write_table(store, seeds=(0,))
     write_table(store, optimizers=("random",), seeds=(1,))
-    assert bench("reference", "pack", store, "--out", tmp_path / "out", "--partial") == 0
+    assert bench("reference", "pack", store, "--out", tmp_path / "out", "--plan", "present", "--partial") == 0
     monkeypatch.setenv(FOLDER_VARIABLE, str(tmp_path / "out"))
     for labelled, expected in ((True, "ga [reference 0.1.0, PARTIAL table]"), (False, "ga [PARTIAL table]")):
         dataset, _ = load_reference(labelled)  # the test store's runs record morphbench 0.1.0

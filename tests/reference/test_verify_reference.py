@@ -60,7 +60,7 @@ def shipped(tmp_path_factory: pytest.TempPathFactory, monkeypatch: pytest.Monkey
 def test_the_shipped_references_row_counts_are_its_finished_cells_times_the_papers_budget(shipped: Path) -> None:
     from morphbench.leaderboard.reference_table import key_shapes, store_counts
 
-    measured = key_shapes(store_counts(shipped))
+    measured = key_shapes(store_counts(shipped), load_manifest(PACKAGE_FOLDER).plan)
     assert measured == load_manifest(PACKAGE_FOLDER).keys
     for shape in measured:
         cells = len(shape.methods) * len(shape.tasks) * len(shape.seeds)
@@ -88,3 +88,16 @@ def test_a_random_search_run_of_each_sine_table_of_the_shipped_reference_verifie
 @pytest.mark.slow
 def test_the_shipped_reference_passes_verify_on_a_sample_of_five(shipped: Path) -> None:
     assert bench("verify", "--reference", "--sample", 5) == 0
+
+
+HEADLINE_START = "<!-- reference headline: the output of `bench reference headline` -->"
+HEADLINE_END = "<!-- end of the reference headline -->"
+
+
+@needs_shipped
+def test_the_readmes_headline_is_the_shipped_references(shipped: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    readme = (Path(__file__).resolve().parents[2] / "README.md").read_text()
+    assert HEADLINE_START in readme and HEADLINE_END in readme, "the README's front page lacks the headline table"
+    shown = readme[readme.index(HEADLINE_START) + len(HEADLINE_START):readme.index(HEADLINE_END)]
+    assert bench("reference", "headline") == 0
+    assert shown.strip() == capsys.readouterr().out.strip(), "rerun `bench reference headline` and paste it into the README"
