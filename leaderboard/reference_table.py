@@ -339,7 +339,8 @@ def _partial_remarks(manifest: Manifest, keys: set[str]) -> list[str]:
 
 
 def headline_markdown(reference: Dataset, manifest: Manifest, site: str, confidence: float = CONFIDENCE) -> str:
-    """The README's headline: per comparison key, method x task, the IQM of the final best fitness with intervals.
+    """The README's headline: per comparison key, method x task, the IQM of the final best fitness with
+    intervals, and under each task the protocol's agreement with the paper preset (the shipped study).
 
     Args:
         reference: the reference, loaded (unlabelled).
@@ -347,6 +348,10 @@ def headline_markdown(reference: Dataset, manifest: Manifest, site: str, confide
         site: where the full site is published (a link).
         confidence: level of the intervals.
     """
+    from morphbench.leaderboard.agreement import annotate, task_agreements
+    from morphbench.leaderboard.protocol_fidelity import load_study
+
+    study = load_study()
     shapes = {shape.key: shape for shape in manifest.keys}
     lines = [f"Reference results of morphbench {manifest.version} (packed {manifest.packed_at}): the interquartile "
              f"mean over seeds of each run's final best fitness, with {confidence:.0%} stratified-bootstrap "
@@ -354,5 +359,7 @@ def headline_markdown(reference: Dataset, manifest: Manifest, site: str, confide
     for result in analyse(reference, confidence=confidence):
         shape = shapes.get(result.key.label())
         state = "" if shape is None or shape.complete else " (PARTIAL table)"
-        lines += [f"### {result.key.label()}{state}", "", final_best_iqm_table(result, confidence).to_markdown()]
+        table = final_best_iqm_table(result, confidence)
+        annotate(table, result, task_agreements(result, study), study)
+        lines += [f"### {result.key.label()}{state}", "", table.to_markdown()]
     return "\n".join(lines)
