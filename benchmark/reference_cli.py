@@ -1,10 +1,13 @@
 """The `bench reference` command: pack, check and summarise the reference shipped with morphbench.
 
+    bench reference run --store STORE [--protocol NAME[:key=value,...]] [--executor ...] [--workers N]
     bench reference pack STORE [--out DIR] [--plan reference|present] [--partial]
     bench reference shape [--evaluations N]
     bench reference headline [--out FILE] [--site URL]
 
-``pack`` checks a finished store (only finished runs, inside the reference's plan unless
+``run`` runs (or resumes) the reference's plan (:data:`REFERENCE_PLAN`) under one protocol into
+a store, every run in one scheduler so that workers stay busy: the one command that computes
+or completes a table, here or on a Ray cluster. ``pack`` checks a finished store (only finished runs, inside the reference's plan unless
 ``--plan present``, one comparison key per protocol, one version per task, complete tables;
 with ``--partial`` a table may miss cells and unfinished runs are left out of the shipped copy,
 the store itself untouched), measures each key's shape against the plan and writes the
@@ -18,6 +21,7 @@ exits 1 unless every key is complete with N evaluations per run and matches the 
 from __future__ import annotations
 
 import argparse
+import shlex
 import sys
 from pathlib import Path
 from typing import Any
@@ -29,8 +33,10 @@ from morphbench.reference import (
     STORE_FILE,
     manifest_summary,
     pack_store,
+    plan_specs,
     reference_store,
 )
+from morphbench.harness import DEFAULT_PROTOCOL
 from morphbench.store import StoreError
 
 EXIT_OK, EXIT_MISMATCH, EXIT_REFUSED = 0, 1, 2
@@ -46,6 +52,24 @@ DEFAULT_SITE = "docs/site/index.html"
 def _refuse(command: str, message: str) -> int:
     print(f"bench reference {command}: {message}", file=sys.stderr)
     return EXIT_REFUSED
+
+
+def _run(args: argparse.Namespace) -> int:
+    from morphbench.cli import _console, execute_specs
+    from morphbench.harness import PlanError
+    from morphbench.params import ParameterError, parse_spec
+
+    console = _console(stderr=True)
+    try:
+        protocol, params = parse_spec(args.protocol)
+        specs = plan_specs(REFERENCE_PLAN, protocol, params)
+    except (PlanError, ParameterError) as error:
+        print(f"bench reference run: {error}", file=sys.stderr)
+        return EXIT_REFUSED
+    return execute_specs(
+        specs, console, "bench reference run", args.store, args.executor, args.workers,
+        "bench " + shlex.join(args.argv), concurrent_runs=args.concurrent_runs,
+    )
 
 
 def _pack(args: argparse.Namespace) -> int:
@@ -122,9 +146,23 @@ def _at_least_one(text: str) -> int:
 
 
 def register_commands(commands: Any) -> None:
-    """Add ``reference`` (with ``pack``, ``shape`` and ``headline``) to the `bench` subparsers ``commands``."""
+    """Add ``reference`` (with ``run``, ``pack``, ``shape`` and ``headline``) to the `bench` subparsers ``commands``."""
     reference = commands.add_parser("reference", help="pack, check and summarise the reference shipped with morphbench")
     actions = reference.add_subparsers(dest="reference_command", required=True)
+    run = actions.add_parser(
+        "run", help="run (or resume) the reference's table under one protocol into a store",
+        description="Every run of the reference's plan (the built-in optimizers and the MorphVAE-H ablation, the six "
+                    f"robot tasks, seeds 0-4, {REFERENCE_BUDGET} evaluations per run and task) under one protocol, "
+                    "seed by seed; rerun it to resume. Pack the finished store with `bench reference pack`.")
+    run.add_argument("--store", type=Path, required=True, metavar="PATH", help="the run store to fill")
+    run.add_argument("--protocol", default=DEFAULT_PROTOCOL, metavar="NAME[:key=value,...]",
+                     help=f"the table's protocol (default {DEFAULT_PROTOCOL})")
+    run.add_argument("--executor", default="process", metavar="process|inline|ray[:ADDRESS]")
+    run.add_argument("--workers", type=_at_least_one, default=None, metavar="N",
+                     help="worker processes (default: all cores)")
+    run.add_argument("--concurrent-runs", type=_at_least_one, default=None, metavar="N",
+                     help="keep N runs open at once (default: another whenever a worker would idle)")
+    run.set_defaults(func=_run)
     pack = actions.add_parser(
         "pack", help="pack a finished store as the shipped reference",
         description="Check a store (finished runs, one comparison key per protocol, one version per task, complete "

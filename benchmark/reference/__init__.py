@@ -37,7 +37,8 @@ from dataclasses import asdict, dataclass, field
 from pathlib import Path
 from typing import Any
 
-from morphbench.store import RunStore, StoreError
+from morphbench.store import RunSpec, RunStore, StoreError
+from morphbench.tasks.robot_tasks import ROBOT_TASKS
 
 REFERENCE_BUDGET = 1000
 """Evaluations per run and task of the reference's tables (the paper's budget)."""
@@ -121,8 +122,6 @@ class ReferencePlan:
         return cls(methods, tuple(str(task) for task in data["tasks"]), tuple(int(seed) for seed in data["seeds"]))
 
 
-ROBOT_TASKS = ("Carrier-v0", "Catcher-v0", "Climber-v0", "Pusher-v0", "UpStepper-v0", "Walker-v0")
-"""The paper's six tasks (Evolution Gym's), the reference's columns."""
 REFERENCE_PLAN = ReferencePlan(
     methods=(
         PlannedMethod("morphvae-h", shared=True), PlannedMethod("morphvae-b", shared=True), PlannedMethod("random"),
@@ -130,14 +129,35 @@ REFERENCE_PLAN = ReferencePlan(
         PlannedMethod("robogan", shared=True), PlannedMethod("aiea"), PlannedMethod("rfea"),
         PlannedMethod("morphvae-h", shared=False),
     ),
-    tasks=ROBOT_TASKS,
+    tasks=tuple(sorted(ROBOT_TASKS)),
     seeds=(0, 1, 2, 3, 4),
 )
 """The reference's table under each protocol: every built-in optimizer at its defaults (the
 multitask ones, MorphVAE-H and -B and roboGAN, in one run over the six tasks) and the
 single-task ablation of MorphVAE-H, on the six robot tasks, seeds 0-4, :data:`REFERENCE_BUDGET`
-evaluations per run and task (scripts/reference.sh runs it;
-tests/reference/test_plan.py checks both against the registry)."""
+evaluations per run and task (``bench reference run`` runs it; tests/reference/test_plan.py
+checks it against the registry)."""
+
+
+def plan_specs(plan: ReferencePlan, protocol: str, protocol_params: dict[str, Any]) -> list[RunSpec]:
+    """The runs of ``plan`` under ``protocol`` at :data:`REFERENCE_BUDGET`, as ``bench run`` plans them
+    (the same specs, so the same run ids: a store begun with ``bench run`` resumes), seed by
+    seed so that a partial table holds every method's first seeds first.
+
+    Raises:
+        morphbench.harness.PlanError: an optimizer or task of the plan is not registered, or the
+            protocol or its parameters are unknown.
+    """
+    from morphbench.harness import plan_runs
+
+    specs = []
+    for seed in plan.seeds:
+        for method in plan.methods:
+            groups = [list(plan.tasks)] if method.shared else [[task] for task in plan.tasks]
+            for tasks in groups:
+                specs += plan_runs([method.optimizer], tasks, seeds=[seed], budget=REFERENCE_BUDGET,
+                                   protocol=protocol, protocol_params=protocol_params)
+    return specs
 
 
 class NoReferenceError(StoreError):
