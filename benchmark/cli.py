@@ -41,10 +41,10 @@ from morphbench.store_cli import register_commands as register_store_commands
 from morphbench.study_cli import register_commands as register_study_commands
 from morphbench.show import register_commands as register_show_command
 from morphbench.verify import register_command as register_verify_command
-from morphbench.harness import DEFAULT_PROTOCOL, STALL_LIMIT, PlanError, execute, plan_runs
+from morphbench.harness import DEFAULT_PROTOCOL, STALL_LIMIT, PlanError, Skipped, execute, plan_runs
 from morphbench.params import ParameterError, parse_assignments, parse_spec
 from morphbench.registry import REGISTRIES
-from morphbench.store import RunStore, StoreError
+from morphbench.store import RunStatus, RunStore, StoreError
 
 DEFAULT_STORE = Path("results") / "morphbench.sqlite"
 EXIT_OK, EXIT_FAILED_RUNS, EXIT_USAGE, EXIT_INTERRUPTED, EXIT_TERMINATED = 0, 1, 2, 130, 143
@@ -137,9 +137,9 @@ def _report_failures(console: Console, summaries: Sequence[Any], verbose: bool) 
 
     failed = 0
     for summary in summaries:
-        if summary.status not in ("failed", "stalled", "skipped") or not summary.reason:
+        if summary.status not in (RunStatus.FAILED, RunStatus.STALLED, Skipped.SKIPPED) or not summary.reason:
             continue
-        failed += summary.status == "failed"
+        failed += summary.status == RunStatus.FAILED
         reason = summary.reason if verbose else short_reason(summary.reason)
         console.print(f"{summary.spec.label()} {summary.status}: {reason}", style="yellow", markup=False, highlight=False)
     if failed:
@@ -257,7 +257,7 @@ def execute_specs(
     _console(stderr=False).print(summary_table(summaries))
     console.print(utilisation_line(summaries.utilisation), markup=False, highlight=False)
     _report_failures(console, summaries, verbose)
-    return EXIT_FAILED_RUNS if any(s.status == "failed" for s in summaries) else EXIT_OK
+    return EXIT_FAILED_RUNS if any(s.status == RunStatus.FAILED for s in summaries) else EXIT_OK
 
 
 def build_parser() -> argparse.ArgumentParser:

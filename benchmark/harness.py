@@ -62,13 +62,14 @@ from morphbench.executors import EvaluationJob, Executor, ExecutorError, JobOutc
 from morphbench.params import ParameterError, resolve_params
 from morphbench.protocols.base import Protocol
 from morphbench.registry import OPTIMIZERS, PROTOCOLS, TASKS, RegistryError
+from morphbench.states import TextEnum
 from morphbench.store import (
-    FINAL_STATUSES,
     LEASE_STALE_S,
     EvaluationRecord,
     Provenance,
     RunRecord,
     RunSpec,
+    RunStatus,
     RunStore,
 )
 from morphbench.surrogate import SurrogateRollouts, bind_rollouts
@@ -89,6 +90,18 @@ class PlanError(ValueError):
     """A requested run cannot be planned: unknown name, bad parameter, incompatible task."""
 
 
+class Skipped(TextEnum):
+    """The status of a run's summary when this invocation did not run it; never stored.
+
+    A summary otherwise carries the run's :class:`~morphbench.store.RunStatus`: how it ended (or
+    had ended before). A run leased by another live process, or recorded with versions other
+    than the installed ones, is :attr:`SKIPPED`, its summary's reason says why, and the run keeps
+    its stored status (running).
+    """
+
+    SKIPPED = "skipped"
+
+
 @dataclass
 class RunSummary:
     """How one run ended (or why it was skipped).
@@ -96,7 +109,8 @@ class RunSummary:
     Attributes:
         spec: the run.
         run_id: its id in the store.
-        status: ``finished``, ``stalled``, ``failed``, or ``skipped`` (leased by another process).
+        status: the final :class:`~morphbench.store.RunStatus` (finished, stalled, failed), or
+            :attr:`Skipped.SKIPPED` (leased by another process, or recorded with other versions).
         reason: why a run stalled, failed or was skipped.
         evaluations: charged evaluations per task.
         best: best valid fitness per task (``None`` without a valid evaluation).
@@ -112,7 +126,7 @@ class RunSummary:
 
     spec: RunSpec
     run_id: str
-    status: str
+    status: RunStatus | Skipped
     reason: str | None = None
     evaluations: dict[str, int] = field(default_factory=dict)
     best: dict[str, float | None] = field(default_factory=dict)
@@ -460,7 +474,7 @@ class _Run:
         self.stalled_for = 0
         self.asked: _Asked | None = None
 
-    def summary(self, status: str, reason: str | None, seconds: float) -> RunSummary:
+    def summary(self, status: RunStatus | Skipped, reason: str | None, seconds: float) -> RunSummary:
         return RunSummary(
             spec=self.spec, run_id=self.run_id, status=status, reason=reason, evaluations=dict(self.charged),
             best=dict(self.best), invalid=self.invalid, failed=self.failed, rejected=self.rejected,
@@ -616,8 +630,8 @@ class _Run:
         self.asked.results[self.asked.first_position[(record.task, record.design)]] = self._result(record, cached=False, artifacts=kept)
         self.asked.outstanding -= 1
 
-    def tell(self) -> tuple[str, str] | None:
-        """Tell the asked generation, all of it answered; return ``("stalled", reason)`` when the
+    def tell(self) -> tuple[RunStatus, str] | None:
+        """Tell the asked generation, all of it answered; return ``(RunStatus.STALLED, reason)`` when the
         run has now gone :attr:`stall_limit` generations without charging anything, else ``None``."""
         assert self.optimizer is not None and self.asked is not None and not self.waiting
         asked, self.asked = self.asked, None
@@ -635,14 +649,14 @@ class _Run:
         self.generation += 1
         self.stalled_for = 0 if asked.charged else self.stalled_for + 1
         if self.stalled_for >= self.stall_limit:
-            return "stalled", (
+            return RunStatus.STALLED, (
                 f"{self.spec.optimizer} proposed nothing new for {self.stalled_for} consecutive generations "
                 f"(stall limit {self.stall_limit}); stopped at {sum(self.charged.values())} evaluations"
             )
         return None
 
-    def conclude(self) -> tuple[str, None]:
-        """End a run whose budget is spent: ``("finished", None)``.
+    def conclude(self) -> tuple[RunStatus, None]:
+        """End a run whose budget is spent: ``(RunStatus.FINISHED, None)``.
 
         Raises:
             RunFailed: recorded evaluations were never asked again (a diverged replay).
@@ -650,7 +664,7 @@ class _Run:
         unreplayed = len(self.records) - sum(self.charged.values())
         if unreplayed > 0:
             raise RunFailed(f"replay diverged: {unreplayed} recorded evaluations were never asked again")
-        return "finished", None
+        return RunStatus.FINISHED, None
 
     def _store_reports(self, optimizer: Optimizer) -> None:
         """Keep what the optimizer reported through ``record`` during this generation."""
@@ -691,7 +705,7 @@ class _Scheduler:
         ended: called with each run and its final ``(status, reason)`` when it ends.
     """
 
-    def __init__(self, executor: Executor, concurrent_runs: int | None, ended: Callable[[_Run, str, str | None], None]):
+    def __init__(self, executor: Executor, concurrent_runs: int | None, ended: Callable[[_Run, RunStatus, str | None], None]):
         self.executor = executor
         self.concurrent_runs = concurrent_runs
         self.ended = ended
@@ -743,13 +757,13 @@ class _Scheduler:
         except (KeyboardInterrupt, ExecutorError):
             raise
         except RunFailed as failure:
-            ending = "failed", str(failure)
+            ending = RunStatus.FAILED, str(failure)
         except Exception:
-            ending = "failed", f"harness error:\n{traceback.format_exc()}"
+            ending = RunStatus.FAILED, f"harness error:\n{traceback.format_exc()}"
         if ending is not None:
             self._end(run, *ending)
 
-    def _advance(self, run: _Run) -> tuple[str, str | None] | None:
+    def _advance(self, run: _Run) -> tuple[RunStatus, str | None] | None:
         """Tell and ask ``run`` until it has evaluations out (``None``) or ends (its status and reason)."""
         while True:
             if run.asked is not None:
@@ -763,7 +777,7 @@ class _Scheduler:
             if run.waiting:
                 return None
 
-    def _end(self, run: _Run, status: str, reason: str | None) -> None:
+    def _end(self, run: _Run, status: RunStatus, reason: str | None) -> None:
         left = [ticket for ticket, (owner, _) in self.tickets.items() if owner is run]
         if left:
             self.executor.cancel(left)
@@ -949,11 +963,11 @@ def execute(
         twice is run once)."""
         for spec in {spec.run_id: spec for spec in specs}.values():
             record = store.ensure_run(spec, provenance(spec.optimizer, spec.tasks))
-            if record.status == "failed" and retry_failed:
+            if record.status == RunStatus.FAILED and retry_failed:
                 store.reopen(spec.run_id)
                 record = store.run(spec.run_id) or record
             run = _Run(spec, store, reporter, stall_limit)
-            if record.status in FINAL_STATUSES:
+            if record.status.is_final():
                 for evaluation in run.records.values():
                     run.charged[evaluation.task] += 1
                     run._note(evaluation)
@@ -968,7 +982,7 @@ def execute(
             stale_after = 0.0 if _owner_is_dead(record.owner) else LEASE_STALE_S
             if mismatch or not store.claim(spec.run_id, owner, stale_after):
                 reason = mismatch or f"run {spec.run_id} is being run by another process ({record.owner})"
-                summary = run.summary("skipped", reason, 0.0)
+                summary = run.summary(Skipped.SKIPPED, reason, 0.0)
                 reporter.run_ended(summary)
                 summaries[spec.run_id] = summary
                 continue
@@ -976,7 +990,7 @@ def execute(
             reporter.run_started(spec, spec.run_id, spec.budget * len(spec.tasks), len(run.records))
             yield run
 
-    def ended(run: _Run, status: str, reason: str | None) -> None:
+    def ended(run: _Run, status: RunStatus, reason: str | None) -> None:
         store.finish(run.run_id, owner, status, reason, run.generation, run.rejected)
         leases.discard(run)
         summary = run.summary(status, reason, time.perf_counter() - run.began)

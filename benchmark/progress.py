@@ -17,7 +17,7 @@ from rich.markup import escape
 from rich.progress import BarColumn, MofNCompleteColumn, Progress, TaskID, TextColumn, TimeRemainingColumn
 from rich.table import Table
 
-from morphbench.harness import RunSummary, Utilisation
+from morphbench.harness import RunSummary, Skipped, Utilisation
 from morphbench.store import RunSpec
 
 LOG_EVERY_PERCENT = 10
@@ -35,7 +35,7 @@ def ended_note(summary: RunSummary) -> str:
     total = summary.spec.budget * len(summary.spec.tasks)
     best = [b for b in summary.best.values() if b is not None]
     tail = f"{done} of {total}" + (f", best {max(best):.4g}" if best else "")
-    if summary.status == "skipped":
+    if summary.status == Skipped.SKIPPED:
         return f"skipped: {short_reason(summary.reason)}"
     if summary.already_ended:
         return f"already {summary.status}, skipped ({tail})"

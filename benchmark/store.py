@@ -6,8 +6,9 @@ Tables (schema version :data:`SCHEMA_VERSION`):
     one row per run: its identity (:class:`RunSpec`: optimizer, parameters, tasks, seed,
     protocol, protocol parameters, budget, design shape), its provenance (package version, git
     revision, optimizer version, machine, simulator version, task versions), its status
-    (``running``, ``finished``, ``stalled``, ``failed``) with the reason, counters (generations,
-    rejected candidates, surrogate environment steps) and the lease of the process running it.
+    (:class:`RunStatus`: ``running``, ``finished``, ``stalled``, ``failed``) with the reason,
+    counters (generations, rejected candidates, surrogate environment steps) and the lease of the
+    process running it.
 ``evaluations``
     one row per charged (task, design) of a run: per-task index in charge order, generation,
     design digits, fitness, valid, seconds (wall time), error, info (JSON), cpu_seconds (the
@@ -45,13 +46,48 @@ from dataclasses import asdict, dataclass, field
 from pathlib import Path
 from typing import Any
 
+from morphbench.states import TextEnum
+
 SCHEMA_VERSION = 3
 BUSY_TIMEOUT_S = 60.0
 """How long a writer waits for another process's write lock before giving up."""
 LEASE_STALE_S = 120.0
 """A run whose owner has not sent a heartbeat for this long may be taken over by another process."""
-RUN_STATUSES = ("running", "finished", "stalled", "failed")
-FINAL_STATUSES = ("finished", "stalled", "failed")
+
+
+class RunStatus(TextEnum):
+    """The status of a stored run (``runs.status``), stored and printed as its value.
+
+    Attributes:
+        RUNNING: the run has not ended. A new run is inserted so; one being run keeps it, and
+            one that was interrupted keeps it too and resumes when the same ``bench run`` is
+            given again.
+        FINISHED: the run spent its budget on every task.
+        STALLED: the optimizer proposed nothing new for the stall limit's consecutive
+            generations (:data:`morphbench.harness.STALL_LIMIT`), so the run stopped before its
+            budget; its best is final.
+        FAILED: the optimizer or the harness raised, or a resumed run's replay diverged from its
+            records; the reason says which. ``bench run --retry-failed`` sets it back to running.
+
+    Every status but running is final (:meth:`is_final`): ``bench run`` does not run the run
+    again. Finished and stalled runs are complete (:meth:`is_complete`): the leaderboard ranks
+    them, ``bench verify`` replays their optimizer; running and failed runs are listed as
+    excluded.
+    """
+
+    RUNNING = "running"
+    FINISHED = "finished"
+    STALLED = "stalled"
+    FAILED = "failed"
+
+    def is_final(self) -> bool:
+        """True when the run has ended: finished, stalled or failed."""
+        return self is not RunStatus.RUNNING
+
+    def is_complete(self) -> bool:
+        """True when the run's ask/tell loop ran to its end (finished or stalled), so its records are complete."""
+        return self in (RunStatus.FINISHED, RunStatus.STALLED)
+
 
 _SCHEMA = """
 CREATE TABLE IF NOT EXISTS meta (
@@ -263,7 +299,7 @@ class RunRecord:
     run_id: str
     spec: RunSpec
     provenance: Provenance
-    status: str
+    status: RunStatus
     reason: str | None
     generations: int
     rejected: int
@@ -431,13 +467,13 @@ class RunStore:
                 """INSERT OR IGNORE INTO runs (run_id, optimizer, optimizer_params, tasks, seed, protocol,
                    protocol_params, budget, design_shape, optimizer_version, morphbench_version,
                    git_revision, machine, status, started_at, updated_at, sim_version, task_versions)
-                   VALUES (?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, 'running', ?, ?, ?, ?)""",
+                   VALUES (?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?)""",
                 (
                     spec.run_id, spec.optimizer, canonical_json(spec.optimizer_params),
                     canonical_json(list(spec.tasks)), spec.seed, spec.protocol,
                     canonical_json(spec.protocol_params), spec.budget, canonical_json(list(spec.design_shape)),
                     provenance.optimizer_version, provenance.morphbench_version, provenance.git_revision,
-                    canonical_json(provenance.machine), now, now, provenance.sim_version,
+                    canonical_json(provenance.machine), RunStatus.RUNNING.value, now, now, provenance.sim_version,
                     canonical_json(provenance.task_versions),
                 ),
             )
@@ -478,13 +514,14 @@ class RunStore:
             )
         except (TypeError, ValueError) as error:
             raise StoreError(f"{self.path}: malformed run {values.get('run_id')!r}: {error}") from error
-        if values["status"] not in RUN_STATUSES:
+        status = RunStatus.parse(values["status"])
+        if status is None:
             raise StoreError(f"{self.path}: run {values['run_id']!r} has unknown status {values['status']!r}")
         return RunRecord(
             run_id=str(values["run_id"]),
             spec=spec,
             provenance=provenance,
-            status=str(values["status"]),
+            status=status,
             reason=values["reason"],
             generations=int(values["generations"]),
             rejected=int(values["rejected"]),
@@ -516,24 +553,26 @@ class RunStore:
                 (now, now, generations, rejected, run_id, owner),
             )
 
-    def finish(self, run_id: str, owner: str, status: str, reason: str | None, generations: int, rejected: int) -> None:
-        """Record the run's final status and release its lease."""
-        if status not in FINAL_STATUSES:
-            raise ValueError(f"final status must be one of {FINAL_STATUSES}, got {status!r}")
+    def finish(self, run_id: str, owner: str, status: RunStatus, reason: str | None, generations: int, rejected: int) -> None:
+        """Record the run's final status (finished, stalled or failed) and release its lease."""
+        final = RunStatus.parse(status)
+        if final is None or not final.is_final():
+            allowed = tuple(member.value for member in RunStatus if member.is_final())
+            raise ValueError(f"final status must be one of {allowed}, got {status!r}")
         now = time.time()
         with self._write():
             self._db.execute(
                 """UPDATE runs SET status=?, reason=?, generations=?, rejected=?, finished_at=?, updated_at=?,
                    owner=NULL, heartbeat=NULL WHERE run_id=? AND (owner=? OR owner IS NULL)""",
-                (status, reason, generations, rejected, now, now, run_id, owner),
+                (final.value, reason, generations, rejected, now, now, run_id, owner),
             )
 
     def reopen(self, run_id: str) -> None:
         """Set a failed run back to ``running`` so it can be resumed (its records are kept)."""
         with self._write():
             self._db.execute(
-                "UPDATE runs SET status='running', reason=NULL, finished_at=NULL WHERE run_id=? AND status='failed'",
-                (run_id,),
+                "UPDATE runs SET status=?, reason=NULL, finished_at=NULL WHERE run_id=? AND status=?",
+                (RunStatus.RUNNING.value, run_id, RunStatus.FAILED.value),
             )
 
     def release(self, run_id: str, owner: str) -> None:

@@ -70,18 +70,14 @@ from morphbench.protocols.base import Protocol
 from morphbench.reference import reference_store
 from morphbench.registry import OPTIMIZERS, PROTOCOLS, TASKS, RegistryError
 from morphbench.sim import SIM_VERSION
-from morphbench.store import EvaluationRecord, RunRecord, RunStore, StoreError, canonical_json
+from morphbench.states import VerificationStatus
+from morphbench.store import EvaluationRecord, RunRecord, RunStatus, RunStore, StoreError, canonical_json
 from morphbench.tasks.spec import TaskSpec
 
 DEFAULT_SAMPLE = 5
 """Records re-evaluated per run by default: each task's best, then random ones (minutes for a store)."""
 DEFAULT_SEED = 0
 """Seed of the sample of records."""
-VERIFIED, UNVERIFIED, FAILED = "verified", "unverified", "failed"
-STATUS_ORDER = (VERIFIED, UNVERIFIED, FAILED)
-"""Statuses from best to worst; a run found in several stores gets its worst one."""
-ENDED_STATUSES = ("finished", "stalled")
-"""Runs whose optimizer is replayed: a failed or running run has no complete loop to replay."""
 EXIT_OK, EXIT_FAILED, EXIT_USAGE = 0, 1, 2
 UNKNOWN = "unknown"
 """What the store records for a version it was not given."""
@@ -107,10 +103,10 @@ def _installed_task(name: str) -> TaskSpec | None:
 def _task_rules(run: RunRecord, task_name: str, records: list[EvaluationRecord]) -> list[str]:
     """Budget, distinctness, order, validity and penalty problems of one task's records."""
     problems = []
-    budget, ended = run.spec.budget, run.status != "running"
+    budget, ended = run.spec.budget, run.status.is_final()
     if len(records) > budget:
         problems.append(f"{task_name} has {len(records)} records, above the run's budget of {budget}")
-    elif run.status == "finished" and len(records) < budget:
+    elif run.status == RunStatus.FINISHED and len(records) < budget:
         problems.append(f"{task_name} has {len(records)} records but the run is finished with a budget of {budget}")
     indices = sorted(r.index for r in records)
     if indices != list(range(len(records))):
@@ -262,7 +258,7 @@ class ReplayStore(RunStore):
 
 def _replay_stall_limit(run: RunRecord, records: Sequence[EvaluationRecord]) -> int:
     """The stall limit the run stopped with (stalled), or one it cannot reach (finished)."""
-    if run.status == "stalled" and records:
+    if run.status == RunStatus.STALLED and records:
         return max(1, run.generations - max(r.generation for r in records) - 1)
     return run.generations + 1
 
@@ -270,9 +266,10 @@ def _replay_stall_limit(run: RunRecord, records: Sequence[EvaluationRecord]) -> 
 def optimizer_problems(store: ReplayStore, run: RunRecord, records: Sequence[EvaluationRecord]) -> tuple[list[str], list[str]]:
     """Replay the run's optimizer against its records; return (problems, notes).
 
-    Not replayed (a note says why) when the run has not ended or the optimizer is not installed.
+    Not replayed (a note says why) when the run is not complete (a failed or running run has no
+    complete loop to replay) or the optimizer is not installed.
     """
-    if run.status not in ENDED_STATUSES:
+    if not run.status.is_complete():
         return [], [f"optimizer not replayed: the run is {run.status}"]
     try:
         OPTIMIZERS.get(run.spec.optimizer)
@@ -291,7 +288,7 @@ def optimizer_problems(store: ReplayStore, run: RunRecord, records: Sequence[Eva
     if installed != run.provenance.optimizer_version:
         version = f" (recorded with {run.spec.optimizer} {run.provenance.optimizer_version}, {installed} installed)"
     summary = replay(run.spec, store, RecordsOnly(run.spec.optimizer), _replay_stall_limit(run, records))
-    if summary.status == "failed":
+    if summary.status == RunStatus.FAILED:
         lines = (summary.reason or "").strip().splitlines()
         reason = lines[0] if len(lines) < 2 else f"{lines[0]} ... {lines[-1]}"
         return [f"{reason}{version}"], []
@@ -352,13 +349,13 @@ class RunVerification:
     notes: list[str] = field(default_factory=list)
 
     @property
-    def status(self) -> str:
+    def status(self) -> VerificationStatus:
         """``failed`` (a problem or a differing record), ``unverified`` (records unchecked) or ``verified``."""
         if self.problems or any(check.reproduced is False for check in self.checks):
-            return FAILED
+            return VerificationStatus.FAILED
         if any(check.reproduced is None for check in self.checks):
-            return UNVERIFIED
-        return VERIFIED
+            return VerificationStatus.UNVERIFIED
+        return VerificationStatus.VERIFIED
 
     def counts(self) -> tuple[int, int, int]:
         """(checked, reproduced, differing) records."""
@@ -585,17 +582,19 @@ def verify_stores(
     return verifications
 
 
-def statuses(verifications: Sequence[RunVerification]) -> dict[str, str]:
-    """run id -> ``verified`` | ``unverified`` | ``failed`` (a run in several stores: its worst)."""
-    result: dict[str, str] = {}
+def statuses(verifications: Sequence[RunVerification]) -> dict[str, VerificationStatus]:
+    """run id -> ``verified`` | ``unverified`` | ``failed`` (a run in several stores: its worst, the
+    statuses ranking from best to worst in :class:`VerificationStatus`'s order)."""
+    order = list(VerificationStatus)
+    result: dict[str, VerificationStatus] = {}
     for verification in verifications:
         run_id, status = verification.run.run_id, verification.status
-        if run_id not in result or STATUS_ORDER.index(status) > STATUS_ORDER.index(result[run_id]):
+        if run_id not in result or order.index(status) > order.index(result[run_id]):
             result[run_id] = status
     return result
 
 
-def verification_statuses(paths: Sequence[Path], sample: int, workers: int | None = None) -> dict[str, str]:
+def verification_statuses(paths: Sequence[Path], sample: int, workers: int | None = None) -> dict[str, VerificationStatus]:
     """run id -> status after verifying ``sample`` records per run on local worker processes.
 
     What ``bench report`` and ``bench leaderboard`` run for ``--verify N`` before publishing.
@@ -610,10 +609,11 @@ def verification_statuses(paths: Sequence[Path], sample: int, workers: int | Non
         return statuses(verify_stores(paths, executor, sample))
 
 
-def describe_statuses(verification: dict[str, str]) -> str:
+def describe_statuses(verification: Mapping[str, VerificationStatus]) -> str:
     """One line: how many runs are verified, unverified and failed, naming the ones not verified."""
-    counts = ", ".join(f"{sum(s == status for s in verification.values())} {status}" for status in STATUS_ORDER)
-    named = "; ".join(f"{run_id} {status}" for run_id, status in sorted(verification.items()) if status != VERIFIED)
+    counts = ", ".join(f"{sum(s == status for s in verification.values())} {status}" for status in VerificationStatus)
+    named = "; ".join(f"{run_id} {status}" for run_id, status in sorted(verification.items())
+                      if status != VerificationStatus.VERIFIED)
     return f"verification of {len(verification)} run(s): {counts}" + (f" ({named})" if named else "")
 
 
@@ -642,9 +642,9 @@ def format_report(verifications: Sequence[RunVerification]) -> list[str]:
                 lines.append(f"  UNCHECKED run {v.run.run_id} {check.task} design {check.design}: {check.reason}")
         lines += [f"  PROBLEM run {v.run.run_id}: {problem}" for problem in v.problems]
         lines += [f"  note: {note}" for note in dict.fromkeys(v.notes)]
-    counts = {status: sum(v.status == status for v in verifications) for status in STATUS_ORDER}
+    counts = {status: sum(v.status == status for v in verifications) for status in VerificationStatus}
     lines.append(
-        f"{len(verifications)} run(s): " + ", ".join(f"{counts[status]} {status}" for status in STATUS_ORDER)
+        f"{len(verifications)} run(s): " + ", ".join(f"{counts[status]} {status}" for status in VerificationStatus)
     )
     return lines
 
@@ -708,7 +708,7 @@ def verify_command(args: argparse.Namespace) -> int:
             return _usage(f"--run {' '.join(unknown)}: no such run in {', '.join(map(str, paths))}")
     for line in format_report(verifications):
         print(line)
-    return EXIT_OK if all(v.status == VERIFIED for v in verifications) else EXIT_FAILED
+    return EXIT_OK if all(v.status == VerificationStatus.VERIFIED for v in verifications) else EXIT_FAILED
 
 
 def _usage(message: str) -> int:

@@ -25,6 +25,7 @@ from morphbench.leaderboard.defaults import (
     REACH_FRACTIONS,
     SUPPORTED_FIGURE_FORMATS,
 )
+from morphbench.states import VerificationStatus
 from morphbench.store import StoreError
 
 if TYPE_CHECKING:
@@ -127,7 +128,7 @@ def _dataset(args: argparse.Namespace) -> Dataset:
     return load_stores(args.store)
 
 
-def _verification(args: argparse.Namespace, dataset: Dataset) -> dict[str, str] | None:
+def _verification(args: argparse.Namespace, dataset: Dataset) -> dict[str, VerificationStatus] | None:
     """run id -> verified | unverified | failed when ``--verify N`` is given, else ``None``.
 
     The stores given are verified; with ``--reference`` alone, the reference (placed beside a
@@ -140,7 +141,7 @@ def _verification(args: argparse.Namespace, dataset: Dataset) -> dict[str, str] 
     return verification_statuses(args.store or dataset.stores, args.verify)
 
 
-def _verification_line(verification: dict[str, str] | None) -> str:
+def _verification_line(verification: dict[str, VerificationStatus] | None) -> str:
     if verification is None:
         return ""
     from morphbench.verify import describe_statuses

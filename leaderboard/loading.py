@@ -44,7 +44,7 @@ from pathlib import Path
 import numpy as np
 
 from morphbench.core import MAX_SHAPE
-from morphbench.store import FINAL_STATUSES, RUN_WIDE, RunRecord, RunStore, StoreError, canonical_json
+from morphbench.store import RUN_WIDE, RunRecord, RunStatus, RunStore, StoreError, canonical_json
 
 MAX_NAME_CHARS = 100
 """Longest optimizer, task or protocol name accepted: names are shown in tables and file names."""
@@ -54,10 +54,6 @@ MAX_CELLS = MAX_SHAPE[0] * MAX_SHAPE[1]
 """Largest design (rows x cols) accepted: that of morphbench.core.MAX_SHAPE, the largest `bench run` makes."""
 MAX_BUDGET = 10_000_000
 """Largest per-task budget accepted; larger values are taken as a damaged store."""
-RANKED_STATUSES: tuple[str, ...] = ("finished", "stalled")
-"""Run statuses whose records are complete and enter the leaderboard (a stalled run stopped
-because its optimizer proposed nothing new: its best is final). Running and failed runs are
-listed as excluded."""
 
 UNKNOWN_VERSION = "unknown"
 """The simulator or task version of a run whose store does not record it (schema 1): never equal to a
@@ -298,7 +294,9 @@ class Dataset:
 
     Attributes:
         stores: the files read, in order.
-        runs: runs that enter the leaderboard (status in :data:`RANKED_STATUSES`), one per run id.
+        runs: runs that enter the leaderboard, one per run id: the complete ones
+            (:meth:`RunStatus.is_complete <morphbench.store.RunStatus.is_complete>`: finished, or
+            stalled, its optimizer having proposed nothing new, so its best is final).
         excluded: runs read but not ranked (still running or failed), one per run id.
         remarks: what whoever assembled the dataset wants every reader to know (e.g. which rows
             come from the shipped reference), shown first among the :attr:`notes`.
@@ -345,7 +343,7 @@ def load_stores(paths: Sequence[str | os.PathLike[str]]) -> Dataset:
             merged[run.run_id] = run if known is None else merge_copies(known, run)
     dataset = Dataset(stores=[Path(p) for p in paths])
     for run in merged.values():
-        if run.record.status in RANKED_STATUSES:
+        if run.record.status.is_complete():
             dataset.runs.append(run)
         else:
             why = f"status {run.record.status}" + (f": {run.record.reason}" if run.record.reason else "")
@@ -621,7 +619,9 @@ def _diagnostic_number(item: object) -> float | None:
     return number if math.isfinite(number) else None
 
 
-_STATUS_PREFERENCE = {status: rank for rank, status in enumerate(("running", "failed", "stalled", "finished"))}
+_STATUS_PREFERENCE = {status: rank for rank, status in
+                      enumerate((RunStatus.RUNNING, RunStatus.FAILED, RunStatus.STALLED, RunStatus.FINISHED))}
+"""Of two copies of a run holding the same records, the one whose status ranks higher is kept."""
 
 
 def merge_copies(first: Run, second: Run) -> Run:
@@ -645,7 +645,7 @@ def merge_copies(first: Run, second: Run) -> Run:
         raise conflict("each copy holds evaluations the other lacks")
     if a_total != b_total:
         return first if a_has_all else second
-    if first.record.status in FINAL_STATUSES and second.record.status in FINAL_STATUSES \
+    if first.record.status.is_final() and second.record.status.is_final() \
             and first.record.status != second.record.status:
         raise conflict(f"one copy ended {first.record.status}, the other {second.record.status}")
     return max((first, second), key=lambda run: _STATUS_PREFERENCE[run.record.status])

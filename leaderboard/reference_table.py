@@ -31,7 +31,6 @@ from pathlib import Path
 
 from morphbench.leaderboard.defaults import CONFIDENCE
 from morphbench.leaderboard.loading import (
-    RANKED_STATUSES,
     ComparisonKey,
     Dataset,
     MergeConflictError,
@@ -44,7 +43,7 @@ from morphbench.leaderboard.loading import (
 from morphbench.leaderboard.metrics import analyse, method_labels
 from morphbench.leaderboard.summaries import final_best_iqm_table
 from morphbench.reference import KeyShape, Manifest, reference_store
-from morphbench.store import RunRecord, RunStore, StoreError
+from morphbench.store import RunRecord, RunStatus, RunStore, StoreError
 
 KEY_FIELDS: dict[str, tuple[str, str]] = {
     "protocol": ("protocol", "run with --protocol {theirs}"),
@@ -103,7 +102,7 @@ def store_counts(path: Path) -> list[RunCounts]:
     (without reading the records: fast on the full reference)."""
     with RunStore(path, readonly=True) as store:
         return [(record, store.count_evaluations(record.run_id)) for record in store.runs()
-                if record.status in RANKED_STATUSES]
+                if record.status.is_complete()]
 
 
 def key_shapes(runs: Sequence[RunCounts]) -> tuple[KeyShape, ...]:
@@ -130,7 +129,7 @@ def unfinished_runs(dataset: Dataset) -> dict[str, str]:
     found = {e.record.run_id: f"run {e.record.run_id} ({e.record.spec.label()}, {e.record.spec.protocol}) is {e.why}"
              for e in dataset.excluded}
     found |= {run.run_id: f"run {run.run_id} ({run.record.spec.label()}, {run.record.spec.protocol}) stalled before "
-              "its budget" for run in dataset.runs if run.record.status != "finished"}
+              "its budget" for run in dataset.runs if run.record.status != RunStatus.FINISHED}
     return found
 
 

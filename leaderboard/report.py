@@ -61,6 +61,7 @@ from morphbench.leaderboard.tables import (
     safe_csv_text,
     task_table,
 )
+from morphbench.states import VerificationStatus
 
 DIAGNOSTICS_CAPTION = ("What each method's optimizer reported per generation (Optimizer.record): one panel per "
                        "key, one line per task (median over runs with the min-max band), run-wide keys in their "
@@ -140,7 +141,7 @@ class KeyReport:
     statistics: KeyStatistics
     folder: str
     aggregates: KeyAggregates | None = None
-    verification: dict[str, str] = field(default_factory=dict)
+    verification: dict[str, VerificationStatus] = field(default_factory=dict)
     tables: list[Table] = field(default_factory=list)
     task_tables: dict[str, Table] = field(default_factory=dict)
     pvalue_tables: dict[str, list[Table]] = field(default_factory=dict)
@@ -168,8 +169,9 @@ def build_report(dataset: Dataset, out: str | os.PathLike[str], options: ReportO
         dataset: the runs.
         out: the output folder (created).
         options: what to compute and draw.
-        verification: run id -> ``"verified"``, ``"unverified"`` or ``"failed"`` (from ``bench
-            leaderboard --verify``), shown per run; runs absent from it show as not checked.
+        verification: run id -> :class:`~morphbench.states.VerificationStatus` (or its value:
+            ``"verified"``, ``"unverified"`` or ``"failed"``; from ``bench leaderboard --verify``),
+            shown per run; runs absent from it show as not checked.
 
     Returns:
         One :class:`KeyReport` per comparison key.
@@ -192,7 +194,7 @@ def build_report(dataset: Dataset, out: str | os.PathLike[str], options: ReportO
     return reports
 
 
-def _write_key(result: KeyResult, out: Path, options: ReportOptions, verification: dict[str, str],
+def _write_key(result: KeyResult, out: Path, options: ReportOptions, verification: dict[str, VerificationStatus],
                study: Study) -> KeyReport:
     statistics = key_statistics(result, options.alpha)
     aggregates = key_aggregates(result, options.confidence)
@@ -347,10 +349,10 @@ def comparison_note(report: KeyReport) -> str:
     text = (f"Runs of one protocol, parameter setting, budget, design shape and simulator version; tasks: "
             f"{versions or 'none'}. Runs of other versions are never ranked with these.")
     if report.verification:
-        counts = {status: sum(s == status for s in report.verification.values())
-                  for status in ("verified", "unverified", "failed")}
-        text += (f" Verification: {counts['verified']} verified, {counts['unverified']} unverified, "
-                 f"{counts['failed']} failed of {len(result.runs)} runs (see the runs table).")
+        counts = {status: sum(s == status for s in report.verification.values()) for status in VerificationStatus}
+        text += (f" Verification: {counts[VerificationStatus.VERIFIED]} verified, "
+                 f"{counts[VerificationStatus.UNVERIFIED]} unverified, "
+                 f"{counts[VerificationStatus.FAILED]} failed of {len(result.runs)} runs (see the runs table).")
     return text
 
 

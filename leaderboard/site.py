@@ -82,7 +82,8 @@ def build_site(dataset: Dataset, out: str | os.PathLike[str], options: ReportOpt
         dataset: the runs.
         out: the output folder (created).
         options: what to compute and draw (``gallery`` and ``animations`` apply to the site only).
-        verification: run id -> ``"verified"``, ``"unverified"`` or ``"failed"``, shown per run.
+        verification: run id -> :class:`~morphbench.states.VerificationStatus` (or its value:
+            ``"verified"``, ``"unverified"`` or ``"failed"``), shown per run.
     """
     out = Path(out)
     options = options or ReportOptions()

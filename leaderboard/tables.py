@@ -33,6 +33,7 @@ from morphbench.leaderboard.loading import parameters_text
 from morphbench.leaderboard.metrics import FINAL_BEST, MEDIAN_FITNESS, KeyResult, diversity_metric, reach_metric
 from morphbench.leaderboard.naming import file_stem
 from morphbench.leaderboard.statistics import KeyStatistics, significantly_worse, smallest_p
+from morphbench.states import VerificationStatus
 
 TABLE_FORMATS: tuple[str, ...] = ("md", "csv", "tex", "html", "json")
 """Every format a table is written in."""
@@ -497,21 +498,23 @@ def critical_difference_table(result: KeyResult, statistics: KeyStatistics) -> T
                  ["method", AVERAGE_RANK], rows, notes)
 
 
-VERIFICATION_STATUSES: tuple[str, ...] = ("verified", "unverified", "failed")
-"""What a verification (``bench leaderboard --verify``) may say of a run."""
 NOT_CHECKED = "not checked"
 """The verification entry of a run no verification looked at."""
 
 
-def check_verification(verification: Mapping[str, str] | None) -> dict[str, str]:
-    """The verification statuses by run id, checked; ``ValueError`` naming a bad status."""
+def check_verification(verification: Mapping[str, str] | None) -> dict[str, VerificationStatus]:
+    """The verification statuses by run id (each a :class:`~morphbench.states.VerificationStatus`
+    or its value), checked; ``ValueError`` naming a bad status."""
     if verification is None:
         return {}
+    checked: dict[str, VerificationStatus] = {}
     for run_id, status in verification.items():
-        if status not in VERIFICATION_STATUSES:
+        member = VerificationStatus.parse(status)
+        if member is None:
             raise ValueError(f"verification of run {str(run_id)[:40]!r} is {str(status)[:40]!r}, "
-                             f"expected one of {', '.join(VERIFICATION_STATUSES)}")
-    return dict(verification)
+                             f"expected one of {', '.join(VerificationStatus)}")
+        checked[run_id] = member
+    return checked
 
 
 def runs_table(result: KeyResult, verification: Mapping[str, str] | None = None) -> Table:

@@ -16,8 +16,9 @@ import pytest
 
 from morphbench.executors import ProcessExecutor
 from morphbench.harness import execute, plan_runs
+from morphbench.states import VerificationStatus
 from morphbench.store import RunStore
-from morphbench.verify import VERIFIED, verify_stores
+from morphbench.verify import verify_stores
 
 SEEDS = range(8)
 BUDGET = 10
@@ -42,7 +43,7 @@ def test_verify_10_records_per_run_of_a_48_run_sine_store(benchmark, sine_store:
             return verify_stores([sine_store], executor, sample=SAMPLE)
 
     verifications = benchmark.pedantic(verify, rounds=1, iterations=1)
-    assert len(verifications) == 48 and all(v.status == VERIFIED for v in verifications)
+    assert len(verifications) == 48 and all(v.status == VerificationStatus.VERIFIED for v in verifications)
     records = sum(v.counts()[0] for v in verifications)
     evaluation_seconds = sum(check.seconds for v in verifications for check in v.checks)
     benchmark.extra_info["records"] = records

@@ -10,15 +10,9 @@ from morphbench.design import DesignSpace
 from morphbench.executors import InlineExecutor
 from morphbench.registry import TASKS
 from morphbench.sim import SIM_VERSION
+from morphbench.states import VerificationStatus
 from morphbench.store import RunStore
-from morphbench.verify import (
-    FAILED,
-    UNVERIFIED,
-    VERIFIED,
-    sample_records,
-    statuses,
-    verify_stores,
-)
+from morphbench.verify import sample_records, statuses, verify_stores
 
 from tests.verify._stores import MATCH_BUDGET, bench, make_store, run_ids, sql, uninstall
 
@@ -64,7 +58,7 @@ def test_a_changed_fitness_makes_a_fitness_driven_optimizer_diverge(match_store:
     run_id = run_ids(match_store)["ga/none"]
     sql(match_store, f"UPDATE evaluations SET fitness = 1.0 WHERE run_id = '{run_id}' AND idx = 0")
     [ga] = [v for v in verify_stores([match_store], InlineExecutor(), sample=0) if v.run.run_id == run_id]
-    assert ga.status == FAILED
+    assert ga.status == VerificationStatus.FAILED
     assert any("replay diverged" in problem or "charged" in problem for problem in ga.problems), ga.problems
 
 
@@ -111,7 +105,7 @@ def test_an_invalid_design_must_carry_the_penalty(tmp_path: Path, install_plugin
     )
     path = make_store(tmp_path / "s.sqlite", ["invalid-first"], ["Match-v0"], 4)
     [honest] = verify_stores([path], InlineExecutor(), sample=None)
-    assert honest.status == VERIFIED, honest.problems
+    assert honest.status == VerificationStatus.VERIFIED, honest.problems
     sql(path, "UPDATE evaluations SET fitness = 0.5 WHERE valid = 0")
     [tampered] = verify_stores([path], InlineExecutor(), sample=None)
     assert any(problem.endswith("is invalid but carries fitness 0.5, not the penalty -1.0") for problem in tampered.problems)
@@ -204,8 +198,9 @@ def test_statuses_map_every_run_and_take_the_worst_of_two_stores(match_store_mas
     run_id = run_ids(match_store)["random/none"]
     sql(match_store, f"UPDATE evaluations SET fitness = -1 WHERE run_id = '{run_id}'")
     result = statuses(verify_stores([match_store_master, match_store], InlineExecutor(), sample=2))
-    assert result[run_id] == FAILED
-    assert set(result.values()) == {VERIFIED, FAILED} and UNVERIFIED not in result.values()
+    assert result[run_id] == VerificationStatus.FAILED
+    assert set(result.values()) == {VerificationStatus.VERIFIED, VerificationStatus.FAILED}
+    assert VerificationStatus.UNVERIFIED not in result.values()
 
 
 @pytest.mark.parametrize(
@@ -296,7 +291,7 @@ def test_an_optimizer_that_reports_diagnostics_replays_without_writing(tmp_path:
         [run] = store.runs()
         assert len(store.diagnostics(run.run_id)) == 3
     [verified] = verify_stores([path], InlineExecutor(), sample=None)
-    assert verified.status == VERIFIED, verified.problems
+    assert verified.status == VerificationStatus.VERIFIED, verified.problems
 
 
 def test_an_edited_gait_is_named_although_the_fitness_reproduces(walker_store: Path, capsys) -> None:
