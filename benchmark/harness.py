@@ -77,7 +77,7 @@ from morphbench.tasks.spec import TaskSpec
 
 STALL_LIMIT = 20
 """Consecutive generations without a new (task, design) after which a run stops as stalled."""
-DEFAULT_PROTOCOL = "sine"
+DEFAULT_PROTOCOL = "sine-es"
 """The protocol of robot tasks when a run names none: the one the protocol-fidelity study's
 evidence chooses (:func:`morphbench.leaderboard.protocol_fidelity.evidence_default` on the shipped
 study; tests/leaderboard/test_protocol_agreement.py checks that they agree). docs/protocols.md

@@ -511,21 +511,26 @@ def is_close(row: Agreement | None) -> bool:
 
 
 def evidence_default(study: Study) -> str | None:
-    """The protocol the study's evidence makes the default: the cheapest of those close to the
-    reference (:func:`is_close`) on most of the study's tasks (more than half of them), or ``None``
-    when no protocol is.
+    """The protocol the study's evidence makes the default: the cheapest of those that rank designs
+    close to the reference on most of the study's tasks (more than half of them), or ``None``
+    when no protocol does.
 
-    "Cheapest" is the fewest environment steps per design, the mean over the protocol's rows: the
-    count the study records for every evaluation, the same on any machine (CPU seconds follow
-    it, but depend on the machine and, for evaluations recorded before store schema 3, are wall
-    times). A task the reference has not scored counts as not close. Ties keep the study's order.
+    On a task, a protocol counts when it is close (:func:`is_close`: rho reaches
+    :data:`DEFAULT_SPEARMAN_BAR`) and discriminates (:func:`discriminates`: the interval's lower
+    bound is above :data:`AGREEMENT_THRESHOLD`): the same evidence every leaderboard table shows
+    under its task columns, so the default's own tables mark at most a minority of their columns
+    as noise. A task the reference has not scored does not count. "Cheapest" is the fewest
+    environment steps per design, the mean over the protocol's rows: the count the study records
+    for every evaluation, the same on any machine (CPU seconds follow it, but depend on the
+    machine and, for evaluations recorded before store schema 3, are wall times). Ties keep the
+    study's order.
     """
     tasks = {row.task for row in study.rows}
     best: tuple[float, str] | None = None
     for protocol in dict.fromkeys(row.protocol for row in study.rows if row.protocol != study.reference):
         rows = [row for row in study.rows if row.protocol == protocol]
         steps = [row.env_steps for row in rows if row.env_steps is not None]
-        if 2 * sum(is_close(row) for row in rows) <= len(tasks) or not steps:
+        if 2 * len(_supporting(rows)) <= len(tasks) or not steps:
             continue
         cost = float(np.mean(steps))
         if best is None or cost < best[0]:
@@ -533,17 +538,22 @@ def evidence_default(study: Study) -> str | None:
     return None if best is None else best[1]
 
 
+def _supporting(rows: Sequence[Agreement]) -> list[str]:
+    """The tasks of ``rows`` on which the protocol is close to the reference and discriminates."""
+    return [row.task for row in rows if is_close(row) and discriminates(row) is True]
+
+
 def evidence_sentence(study: Study) -> str:
-    """One sentence: which protocol the rule of :func:`evidence_default` chooses, and on how many tasks it is close."""
+    """One sentence: which protocol the rule of :func:`evidence_default` chooses, and on which tasks it counts."""
     chosen = evidence_default(study)
     tasks = sorted({row.task for row in study.rows})
+    rule = (f"the cheapest protocol, in environment steps per design, whose Spearman against {study.reference} "
+            f"reaches {DEFAULT_SPEARMAN_BAR} with a lower bound above {AGREEMENT_THRESHOLD:g} on most tasks")
     if chosen is None:
-        return (f"No protocol reaches Spearman {DEFAULT_SPEARMAN_BAR} against {study.reference} on most of the "
-                f"{len(tasks)} tasks, so the rule names no default.")
-    close = [row.task for row in study.rows if row.protocol == chosen and is_close(row)]
-    return (f"The default by the rule (the cheapest protocol, in environment steps per design, whose Spearman "
-            f"against {study.reference} reaches {DEFAULT_SPEARMAN_BAR} on most tasks): {chosen}, close on "
-            f"{len(close)} of {len(tasks)} tasks ({', '.join(close)}).")
+        return f"No protocol meets the default's rule ({rule}) on most of the {len(tasks)} tasks."
+    supporting = _supporting([row for row in study.rows if row.protocol == chosen])
+    return (f"The default by the rule ({rule}): {chosen}, on {len(supporting)} of {len(tasks)} tasks "
+            f"({', '.join(supporting)}).")
 
 
 def write_report(

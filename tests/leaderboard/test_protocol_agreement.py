@@ -183,11 +183,11 @@ def test_the_rule_is_the_lower_bound_against_the_threshold_and_null_is_not_measu
     assert is_close(base) and not is_close(replace(base, spearman=0.49)) and not is_close(None)
 
 
-def test_the_default_is_the_cheapest_protocol_close_on_most_tasks() -> None:
+def test_the_default_is_the_cheapest_protocol_close_and_discriminating_on_most_tasks() -> None:
     tasks = ("Carrier-v0", "Catcher-v0", "Climber-v0", "Pusher-v0", "UpStepper-v0", "Walker-v0")
 
-    def study(close: dict[str, int], steps: dict[str, float]) -> Study:
-        rows = [replace(_row(task, protocol, "{}", "2", "1", 0.7 if i < close[protocol] else 0.3, 0.1, 0.9),
+    def study(close: dict[str, int], steps: dict[str, float], low: float = 0.1) -> Study:
+        rows = [replace(_row(task, protocol, "{}", "2", "1", 0.7 if i < close[protocol] else 0.3, low, 0.9),
                         env_steps=steps[protocol]) for protocol in close for i, task in enumerate(tasks)]
         rows += [_row(task, "ppo-paper", "{}", "2", "1", 1.0, 1.0, 1.0) for task in tasks]
         return Study("ppo-paper", tuple(rows), "test")
@@ -197,6 +197,8 @@ def test_the_default_is_the_cheapest_protocol_close_on_most_tasks() -> None:
     assert evidence_default(study({"sine": 3, "sine-es": 6, "ars": 4}, steps)) == "sine-es"  # 3 of 6 is not most
     assert evidence_default(study({"sine": 3, "sine-es": 3, "ars": 4}, {**steps, "ars": 18000.0})) == "ars"
     assert evidence_default(study({"sine": 3, "sine-es": 2, "ars": 1}, steps)) is None
+    undiscriminating = study({"sine": 6, "sine-es": 6, "ars": 6}, steps, low=-0.1)  # close, but no evidence
+    assert evidence_default(undiscriminating) is None
 
 
 def test_bench_runs_under_the_protocol_the_shipped_study_chooses() -> None:
