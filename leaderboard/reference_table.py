@@ -118,20 +118,20 @@ def key_shapes(runs: Sequence[RunCounts], plan: ReferencePlan | None) -> tuple[K
         of_key = [(record, counts) for record, counts in runs if comparison_key(record) == key]
         labels = method_labels([run_method(record) for record, _ in of_key])
         if plan is None:
-            cell_of = {id(record): labels[run_method(record)] for record, _ in of_key}
+            cell_of = {record.run_id: labels[run_method(record)] for record, _ in of_key}
             methods = list(labels.values())
             tasks = sorted({task for record, _ in of_key for task in record.spec.tasks})
             seeds = sorted({record.spec.seed for record, _ in of_key})
         else:
-            planned = {id(record): plan.method_of(record.spec.optimizer, record.spec.tasks, record.spec.seed)
+            planned = {record.run_id: plan.method_of(record.spec.optimizer, record.spec.tasks, record.spec.seed)
                        for record, _ in of_key}
             named = {method: labels[run_method(record)] for record, _ in of_key
-                     if (method := planned[id(record)]) is not None}
-            cell_of = {id(record): named[method] for record, _ in of_key if (method := planned[id(record)]) is not None}
+                     if (method := planned[record.run_id]) is not None}
+            cell_of = {record.run_id: named[method] for record, _ in of_key if (method := planned[record.run_id]) is not None}
             methods = [named.get(method, plan.describe(method)) for method in plan.methods]
             tasks, seeds = list(plan.tasks), list(plan.seeds)
-        counted = [(record, counts) for record, counts in of_key if id(record) in cell_of]
-        complete = {(cell_of[id(record)], task, record.spec.seed)
+        counted = [(record, counts) for record, counts in of_key if record.run_id in cell_of]
+        complete = {(cell_of[record.run_id], task, record.spec.seed)
                     for record, counts in counted for task, n in counts.items() if n == key.budget}
         missing = tuple(f"{label} on {task} seed {seed}" for label in methods for task in tasks
                         for seed in seeds if (label, task, seed) not in complete)
