@@ -7,8 +7,8 @@
 
 ``run`` runs (or resumes) the reference's plan (:data:`REFERENCE_PLAN`) under one protocol into
 a store, every run in one scheduler so that workers stay busy: the one command that computes
-or completes a table, here or on a Ray cluster. ``pack`` checks a finished store (only finished runs, inside the reference's plan unless
-``--plan present``, one comparison key per protocol, one version per task, complete tables;
+or completes a table, here or on a Ray cluster. ``pack`` checks a finished store (only
+finished runs, inside the reference's plan unless ``--plan present``, one comparison key per protocol, one version per task, complete tables;
 with ``--partial`` a table may miss cells and unfinished runs are left out of the shipped copy,
 the store itself untouched), measures each key's shape against the plan and writes the
 compressed store and its manifest into the package's reference folder (or ``--out``): the
@@ -26,6 +26,7 @@ import sys
 from pathlib import Path
 from typing import Any
 
+from morphbench.harness import DEFAULT_PROTOCOL
 from morphbench.reference import (
     PACKAGE_FOLDER,
     REFERENCE_BUDGET,
@@ -36,7 +37,6 @@ from morphbench.reference import (
     plan_specs,
     reference_store,
 )
-from morphbench.harness import DEFAULT_PROTOCOL
 from morphbench.store import StoreError
 
 EXIT_OK, EXIT_MISMATCH, EXIT_REFUSED = 0, 1, 2
