@@ -4,6 +4,7 @@
     bench reference pack STORE [--out DIR] [--plan reference|present] [--partial]
     bench reference shape [--evaluations N]
     bench reference headline [--out FILE] [--site URL]
+    bench reference claims [--store STORE] [--out FILE]
 
 ``run`` runs (or resumes) the reference's plan (:data:`REFERENCE_PLAN`) under one protocol into
 a store, every run in one scheduler so that workers stay busy: the one command that computes
@@ -14,8 +15,10 @@ the store itself untouched), measures each key's shape against the plan and writ
 compressed store and its manifest into the package's reference folder (or ``--out``): the
 files to commit. ``shape`` prints the shipped reference's shape, measured from its records, and
 exits 1 unless every key is complete with N evaluations per run and matches the manifest.
-``headline`` writes the README's headline table (Markdown). ``bench leaderboard --reference
---out DIR`` builds the reference's site; see docs/reference.md.
+``headline`` writes the README's headline table (Markdown). ``claims`` checks the MorphVAE paper's
+claims on the shipped reference, or on a store of reference runs being computed (Markdown, the
+table of docs/reference.md). ``bench leaderboard --reference --out DIR`` builds the reference's
+site; see docs/reference.md.
 """
 
 from __future__ import annotations
@@ -138,6 +141,38 @@ def _headline(args: argparse.Namespace) -> int:
     return EXIT_OK
 
 
+def _claims(args: argparse.Namespace) -> int:
+    from morphbench.leaderboard.claims import ClaimTable, claims_markdown
+    from morphbench.leaderboard.loading import load_stores
+    from morphbench.leaderboard.reference_table import dataset_counts, key_shapes, load_reference
+
+    try:
+        if args.store is None:
+            dataset, manifest = load_reference(labelled=False)
+            shapes = manifest.keys
+        else:
+            dataset = load_stores([args.store])
+            shapes = key_shapes(dataset_counts(dataset), REFERENCE_PLAN)
+    except StoreError as error:
+        return _refuse("claims", str(error))
+    if not dataset.runs:
+        return _refuse("claims", f"{args.store} holds no finished run to check the claims on; run the reference's "
+                                 "plan into it with `bench reference run`")
+    by_key = {shape.key: shape for shape in shapes}
+    try:
+        tables = [(ClaimTable(key, dataset.runs_of(key)), by_key.get(key.label())) for key in dataset.keys()]
+    except ValueError as error:
+        return _refuse("claims", f"{args.store}: {error}")
+    text = claims_markdown(tables)
+    if args.out is None:
+        print(text, end="")
+    else:
+        args.out.parent.mkdir(parents=True, exist_ok=True)
+        args.out.write_text(text, encoding="utf-8")
+        print(f"claims written to {args.out}")
+    return EXIT_OK
+
+
 def _at_least_one(text: str) -> int:
     value = int(text)
     if value < 1:
@@ -146,7 +181,8 @@ def _at_least_one(text: str) -> int:
 
 
 def register_commands(commands: Any) -> None:
-    """Add ``reference`` (with ``run``, ``pack``, ``shape`` and ``headline``) to the `bench` subparsers ``commands``."""
+    """Add ``reference`` (with ``run``, ``pack``, ``shape``, ``headline`` and ``claims``) to the `bench` subparsers
+    ``commands``."""
     reference = commands.add_parser("reference", help="pack, check and summarise the reference shipped with morphbench")
     actions = reference.add_subparsers(dest="reference_command", required=True)
     run = actions.add_parser(
@@ -187,3 +223,12 @@ def register_commands(commands: Any) -> None:
     headline.add_argument("--site", default=DEFAULT_SITE, metavar="URL",
                           help=f"the link to the reference's full site (default {DEFAULT_SITE})")
     headline.set_defaults(func=_headline)
+    claims = actions.add_parser(
+        "claims", help="the MorphVAE paper's claims checked on the reference (Markdown)",
+        description="Each qualitative claim of the MorphVAE paper, the statistic that decides it and what the "
+                    "reference's runs show, per comparison key and task (docs/reference.md).")
+    claims.add_argument("--store", type=Path, default=None, metavar="PATH",
+                        help="check a store of reference runs instead of the shipped reference (e.g. one that "
+                             "`bench reference run` is filling; its finished runs are used)")
+    claims.add_argument("--out", type=Path, default=None, metavar="FILE", help="write it here (default: print it)")
+    claims.set_defaults(func=_claims)

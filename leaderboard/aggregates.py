@@ -38,6 +38,7 @@ from morphbench.leaderboard.inference import (
     iqm_interval,
     performance_profile,
     pooled_mean,
+    runs_rng,
     stable_rng,
 )
 from morphbench.leaderboard.metrics import KeyResult, TaskResult
@@ -152,19 +153,23 @@ def key_aggregates(result: KeyResult, confidence: float = CONFIDENCE) -> KeyAggr
             scores[label][name] = scales[name].score(method.final_best)
     complete = [label for label in result.methods if used and all(name in scores[label] for name in used)]
     aggregates = KeyAggregates(scales, scores, used, complete)
+    run_ids = {label: sorted({run_id for name in used for run_id in result.tasks[name].methods[label].run_ids})
+               for label in complete}
+    tasks = ",".join(used)
     for label in complete:
         strata = [scores[label][name] for name in used]
         aggregates.runs_per_method[label] = min(len(s) for s in strata)
-        aggregates.iqm[label] = iqm_interval(strata, stable_rng("normalised iqm", label), confidence)
-        aggregates.mean[label] = bootstrap(pooled_mean, strata, stable_rng("normalised mean", label), confidence)
+        aggregates.iqm[label] = iqm_interval(strata, runs_rng("normalised iqm", tasks, run_ids[label]), confidence)
+        aggregates.mean[label] = bootstrap(pooled_mean, strata, runs_rng("normalised mean", tasks, run_ids[label]),
+                                           confidence)
         aggregates.profiles[label] = performance_profile(strata, aggregates.profile_taus,
-                                                         stable_rng("profile", label), confidence)
+                                                         runs_rng("profile", tasks, run_ids[label]), confidence)
     for x in complete:
         for y in complete:
             if x != y:
                 aggregates.improvement[(x, y)] = improvement_interval(
                     [scores[x][name] for name in used], [scores[y][name] for name in used],
-                    stable_rng("improvement", x, y), confidence)
+                    stable_rng("improvement", tasks, tuple(run_ids[x]), tuple(run_ids[y])), confidence)
     for label in result.methods:
         found = []
         for task in result.tasks.values():

@@ -25,7 +25,10 @@ google-research/rliable), written anew:
   of Y independently within each task (library.py:127-208, ``StratifiedIndependentBootstrap``).
 
 Every bootstrap draws from a generator seeded by :func:`stable_rng` from the names of what it
-estimates, so a report is the same, byte for byte, every time it is built. Where a method has
+estimates, so a report is the same, byte for byte, every time it is built. Estimates of runs are
+seeded by the runs themselves (:func:`runs_rng`: their ids, not the label a table gives their
+method), so the same runs get the same interval in every table that shows them: with or without
+other methods beside them, labelled as the reference's or not. Where a method has
 fewer than :data:`MIN_RUNS_FOR_INTERVALS` runs, a bootstrap over them understates the
 uncertainty (it cannot show variation those few runs did not see): tables mark such entries.
 """
@@ -70,6 +73,12 @@ def stable_rng(*names: object) -> np.random.Generator:
     """A generator seeded from :data:`BOOTSTRAP_SEED` and ``names`` (the same names, the same draws)."""
     digest = hashlib.sha256(repr((BOOTSTRAP_SEED, *names)).encode("utf-8", "surrogatepass")).digest()
     return np.random.default_rng(int.from_bytes(digest[:8], "big"))
+
+
+def runs_rng(purpose: str, task: str, run_ids: Sequence[str]) -> np.random.Generator:
+    """The generator of a bootstrap over the runs ``run_ids`` on ``task`` (the same runs, the same
+    draws, whatever the table and the label of their method)."""
+    return stable_rng(purpose, task, *sorted(run_ids))
 
 
 def iqm(scores: np.ndarray, axis: int | None = None) -> np.ndarray | float:
@@ -169,6 +178,37 @@ def improvement_interval(x: Sequence[np.ndarray], y: Sequence[np.ndarray], rng: 
     if all(len(s) < 2 for s in x + y):
         return Interval(value, value, value)
     replicates = improvement_probability(resample(x, rng), resample(y, rng))
+    low, high = percentile_interval(value, replicates, confidence)
+    return Interval(value, float(low), float(high))
+
+
+def pooled_improvement_interval(x_runs: Sequence[np.ndarray], y_runs: Sequence[np.ndarray], rng: np.random.Generator,
+                                confidence: float = CONFIDENCE, reps: int = BOOTSTRAP_REPS) -> Interval:
+    """P(X > Y) between values pooled over runs (a design of X against a design of Y, ties one half),
+    with an interval that resamples runs, not values: the run stays the unit, as the seed is.
+
+    A pooled sample's value is the share of (x value, y value) pairs with x above y; over
+    resampled runs it is the pair-weighted mean of the per-run-pair shares, so each run pair's
+    share is computed once (``A[i, j]`` with weight ``n_i n_j``) and a replicate only indexes it.
+
+    Args:
+        x_runs, y_runs: one 1-D array of values per run (e.g. every fitness a run evaluated on a
+            task); every array non-empty.
+    """
+    shares = np.empty((len(x_runs), len(y_runs)))
+    for j, ys in enumerate(y_runs):
+        ordered = np.sort(np.asarray(ys, dtype=np.float64))
+        for i, xs in enumerate(x_runs):
+            below = np.searchsorted(ordered, xs, side="left")
+            tied = np.searchsorted(ordered, xs, side="right") - below
+            shares[i, j] = (below.sum() + 0.5 * tied.sum()) / (len(xs) * len(ordered))
+    weights = np.outer([len(xs) for xs in x_runs], [len(ys) for ys in y_runs]).astype(np.float64)
+    value = float((shares * weights).sum() / weights.sum())
+    if len(x_runs) < 2 and len(y_runs) < 2:
+        return Interval(value, value, value)
+    i = rng.integers(0, len(x_runs), size=(reps, len(x_runs)))[:, :, None]
+    j = rng.integers(0, len(y_runs), size=(reps, len(y_runs)))[:, None, :]
+    replicates = (shares[i, j] * weights[i, j]).sum(axis=(1, 2)) / weights[i, j].sum(axis=(1, 2))
     low, high = percentile_interval(value, replicates, confidence)
     return Interval(value, float(low), float(high))
 

@@ -62,7 +62,7 @@ from morphbench.leaderboard.inference import (
     bootstrap_mean_curve,
     iqm_interval,
     mean_interval,
-    stable_rng,
+    runs_rng,
 )
 from morphbench.leaderboard.loading import (
     ComparisonKey,
@@ -478,22 +478,23 @@ def _analyse_task(
         by_method.setdefault(labels[run.method], []).append(run)
     results: dict[str, MethodResult] = {}
     for label, method_runs in by_method.items():
+        run_ids = [r.run_id for r in method_runs]
         stack = np.stack([curves[r.run_id] for r in method_runs])
-        mean, lo_band, hi_band = bootstrap_mean_curve(stack, stable_rng("curve", task, label), confidence)
+        mean, lo_band, hi_band = bootstrap_mean_curve(stack, runs_rng("curve", task, run_ids), confidence)
         evaluations = [r.tasks[task] for r in method_runs]
         final_best = np.nanmax(stack, axis=1)
         archives = [archive_of(e.designs[e.valid & ~e.failed], e.fitness[e.valid & ~e.failed]) for e in evaluations]
         results[label] = MethodResult(
             label=label,
-            run_ids=[r.run_id for r in method_runs],
+            run_ids=run_ids,
             seeds=[r.record.spec.seed for r in method_runs],
             curves=stack,
             curve_mean=mean,
             curve_low=lo_band,
             curve_high=hi_band,
             final_best=final_best,
-            final_mean=mean_interval(final_best, stable_rng("final mean", task, label), confidence),
-            final_iqm=iqm_interval([final_best], stable_rng("final iqm", task, label), confidence),
+            final_mean=mean_interval(final_best, runs_rng("final mean", task, run_ids), confidence),
+            final_iqm=iqm_interval([final_best], runs_rng("final iqm", task, run_ids), confidence),
             fitness=np.concatenate([e.fitness for e in evaluations]),
             n_invalid=int(sum((~e.valid).sum() for e in evaluations)),
             n_failed=int(sum(e.failed.sum() for e in evaluations)),
@@ -503,9 +504,9 @@ def _analyse_task(
             n_evaluations=int(sum(len(e) for e in evaluations)),
             env_steps=_env_steps(evaluations),
             archives=archives,
-            qd_score=mean_interval(np.array([a.qd_score(low) for a in archives]), stable_rng("qd", task, label),
+            qd_score=mean_interval(np.array([a.qd_score(low) for a in archives]), runs_rng("qd", task, run_ids),
                                    confidence),
-            coverage=mean_interval(np.array([a.coverage() for a in archives]), stable_rng("coverage", task, label),
+            coverage=mean_interval(np.array([a.coverage() for a in archives]), runs_rng("coverage", task, run_ids),
                                    confidence),
         )
     if diversity_pooling == POOL_SEEDS:

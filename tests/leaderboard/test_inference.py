@@ -16,6 +16,7 @@ from morphbench.leaderboard.inference import (
     iqm_interval,
     mean_interval,
     performance_profile,
+    pooled_improvement_interval,
     pooled_mean,
     stable_rng,
 )
@@ -92,3 +93,23 @@ def test_curve_bands_never_leave_the_range_the_runs_attained(values):
     assert np.all(low >= curves.min(axis=0) - tolerance)
     assert np.all(high <= curves.max(axis=0) + tolerance)
     assert np.all((low <= mean + tolerance) & (mean <= high + tolerance))
+
+
+def test_pooled_improvement_is_the_share_of_pairs_of_pooled_values():
+    x_runs = [np.array([1.0, 4.0]), np.array([3.0])]
+    y_runs = [np.array([2.0, 3.0, 0.0])]
+    # Pairs of x in (1, 4, 3) with y in (2, 3, 0): 1 beats 0; 4 beats all; 3 beats 2 and 0, ties 3.
+    expected = (1 + 3 + 2.5) / 9
+    interval = pooled_improvement_interval(x_runs, y_runs, stable_rng("pooled"))
+    assert interval.value == pytest.approx(expected)
+    assert interval.low <= expected <= interval.high
+
+
+def test_pooled_improvement_resamples_runs_not_values():
+    # Two runs of X: one far above Y, one far below. Pooled, X wins half the pairs; resampling runs,
+    # the interval spans from "every pair lost" to "every pair won", as two such runs leave open.
+    x_runs = [np.full(500, 10.0), np.full(500, -10.0)]
+    y_runs = [np.zeros(500), np.zeros(500)]
+    interval = pooled_improvement_interval(x_runs, y_runs, stable_rng("runs"))
+    assert interval.value == pytest.approx(0.5)
+    assert interval.low == 0.0 and interval.high == 1.0

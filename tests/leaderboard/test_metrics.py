@@ -229,3 +229,22 @@ def test_variants_are_labelled_by_the_parameters_that_differ_between_them():
 
     variants = [Method("ga", '{"batch":25,"rate":0.1}'), Method("ga", '{"batch":25,"rate":0.5}'), Method("ga", '{"batch":25}')]
     assert list(method_labels(variants).values()) == ["ga (rate 0.1)", "ga (rate 0.5)", "ga (defaults)"]
+
+
+def test_the_same_runs_get_the_same_intervals_whatever_else_the_table_holds(make_run, store_path, tmp_path):
+    alone, crowded = tmp_path / "alone.sqlite", store_path
+    for seed, values in enumerate([[1.0, 3.0], [2.0, 2.5], [0.5, 4.0], [1.5, 3.7], [2.2, 1.1], [0.2, 2.9]]):
+        make_run("ga", {"Walker-v0": values}, seed=seed, path=alone, optimizer_params={"mutation_rate": 0.1})
+        make_run("ga", {"Walker-v0": values}, seed=seed, path=crowded, optimizer_params={"mutation_rate": 0.1})
+        make_run("ga", {"Walker-v0": [v + 1 for v in values]}, seed=seed, path=crowded,
+                 optimizer_params={"mutation_rate": 0.5})
+    (by_itself,) = analyse(load_stores([alone]))
+    (beside_another,) = analyse(load_stores([crowded]))
+    # Beside a second setting the method's label names its parameter; its intervals stay the runs' own.
+    assert set(beside_another.methods) == {"ga (mutation_rate 0.1)", "ga (mutation_rate 0.5)"}
+    ga = by_itself.tasks["Walker-v0"].methods["ga"]
+    ga_again = beside_another.tasks["Walker-v0"].methods["ga (mutation_rate 0.1)"]
+    assert ga.run_ids == ga_again.run_ids
+    assert ga.final_iqm == ga_again.final_iqm
+    assert ga.final_mean == ga_again.final_mean
+    np.testing.assert_array_equal(ga.curve_low, ga_again.curve_low)

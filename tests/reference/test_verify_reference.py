@@ -101,3 +101,16 @@ def test_the_readmes_headline_is_the_shipped_references(shipped: Path, capsys: p
     shown = readme[readme.index(HEADLINE_START) + len(HEADLINE_START):readme.index(HEADLINE_END)]
     assert bench("reference", "headline") == 0
     assert shown.strip() == capsys.readouterr().out.strip(), "rerun `bench reference headline` and paste it into the README"
+
+
+CLAIMS_START = "<!-- claims: the output of `bench reference claims` -->"
+CLAIMS_END = "<!-- end of the claims -->"
+
+
+@needs_shipped
+def test_the_claims_in_the_docs_are_the_shipped_references(shipped: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    docs = (Path(__file__).resolve().parents[2] / "docs" / "reference.md").read_text()
+    assert CLAIMS_START in docs and CLAIMS_END in docs, "docs/reference.md lacks the claims checked"
+    shown = docs[docs.index(CLAIMS_START) + len(CLAIMS_START):docs.index(CLAIMS_END)]
+    assert bench("reference", "claims") == 0
+    assert shown.strip() == capsys.readouterr().out.strip(), "rerun `bench reference claims` and paste it into docs/reference.md"
