@@ -11,6 +11,7 @@ Layout of the output folder (one sub-folder per comparison key, named by :func:`
     <key>/figures/pilot-tsne.{png,svg}                      (with --tsne)
     <key>/figures/diagnostics-<method>.{png,svg}   what each method's optimizer reported per generation
     <key>/data/curves.csv          the curves behind the figures: task, method, evaluations, mean, band
+                                   (a row where a curve changes and at the budget; it holds until its next row)
     <key>/data/run-results.csv     one row per run and task: final best, normalised score, QD, cost
     <key>/data/profiles.csv, ecdf.csv   the performance profiles and runtime ECDFs behind the figures
     <key>/data/diagnostics.csv     the diagnostics behind their figures (for methods that reported any)
@@ -289,17 +290,24 @@ def _save(figure: plots.Figure, folder: Path, stem: str, formats: Sequence[str])
 
 
 def _write_data(result: KeyResult, aggregates: KeyAggregates, folder: Path) -> None:
-    """The numbers behind the figures, for redrawing them or for another analysis."""
+    """The numbers behind the figures, for redrawing them or for another analysis.
+
+    The max fitness curves are step functions (a mean of running bests, and its band): curves.csv
+    holds a row where a method's curve changes and one at the budget, and a curve holds its value
+    until its next row; at 1000 evaluations that is about a tenth of the rows, the same curves.
+    """
     folder.mkdir(parents=True, exist_ok=True)
     curves = io.StringIO()
     writer = csv.writer(curves, lineterminator="\n")
     writer.writerow(["task", "method", "evaluations", "mean max fitness", "band low", "band high", "runs"])
     for task, task_result in result.tasks.items():
         for label, method in task_result.methods.items():
+            last = None
             for n in range(result.key.budget):
-                writer.writerow([safe_csv_text(task), safe_csv_text(label), n + 1, repr(float(method.curve_mean[n])),
-                                 repr(float(method.curve_low[n])), repr(float(method.curve_high[n])),
-                                 len(method.run_ids)])
+                values = tuple(repr(float(c[n])) for c in (method.curve_mean, method.curve_low, method.curve_high))
+                if values != last or n == result.key.budget - 1:
+                    writer.writerow([safe_csv_text(task), safe_csv_text(label), n + 1, *values, len(method.run_ids)])
+                last = values
     (folder / "curves.csv").write_text(curves.getvalue(), encoding="utf-8")
     runs = io.StringIO()
     writer = csv.writer(runs, lineterminator="\n")

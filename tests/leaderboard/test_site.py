@@ -94,15 +94,42 @@ def test_paper_figures_in_png_and_svg(small_site):
 def test_the_data_behind_the_figures(small_site):
     import csv
 
+    import numpy as np
+
+    from morphbench.leaderboard.loading import load_stores
+    from morphbench.leaderboard.metrics import analyse
+    from morphbench.leaderboard.tables import safe_csv_text
+
     (key,) = [d for d in small_site.iterdir() if d.is_dir()]
     curves = list(csv.DictReader((key / "data" / "curves.csv").open()))
-    assert len(curves) == 3 * 3 * 12  # tasks x methods x budget
     walker_ga = [row for row in curves if row["task"] == "Walker-v0" and row["method"] == "ga"]
     assert [float(row["mean max fitness"]) for row in walker_ga][:2] == [0.025, 0.125]  # seeds 0 and 1
+    # A row where a curve changes and one at the budget: filled forward, each curve is the analysis's.
+    (result,) = analyse(load_stores([small_site.parent / "small.sqlite"]))
+    for task, task_result in result.tasks.items():
+        for label, method in task_result.methods.items():
+            rows = [r for r in curves if r["task"] == safe_csv_text(task) and r["method"] == safe_csv_text(label)]
+            assert rows[0]["evaluations"] == "1" and rows[-1]["evaluations"] == "12"
+            filled = [float(next(r for r in reversed(rows) if int(r["evaluations"]) <= n)["mean max fitness"])
+                      for n in range(1, 13)]
+            np.testing.assert_array_equal(filled, method.curve_mean)
     runs = list(csv.DictReader((key / "data" / "run-results.csv").open()))
     assert len(runs) == 3 * 3 * 2
     first = next(r for r in runs if r["task"] == "Walker-v0" and r["method"] == "ga" and r["seed"] == "0")
     assert float(first["final best fitness"]) == pytest.approx(1.1) and first["evaluations"] == "12"
+
+
+def test_curves_csv_has_a_row_where_a_curve_changes_and_one_at_the_budget(make_run, store_path, tmp_path):
+    import csv
+
+    from morphbench.leaderboard.loading import load_stores
+    from morphbench.leaderboard.site import build_site
+
+    make_run("ga", {"Walker-v0": [1.0, 1.0, 0.5, 2.0, 0.0, 1.5]})  # best so far: 1 1 1 2 2 2
+    build_site(load_stores([store_path]), tmp_path / "site")
+    (data,) = (tmp_path / "site").glob("*/data/curves.csv")
+    rows = list(csv.DictReader(data.open()))
+    assert [(r["evaluations"], r["mean max fitness"]) for r in rows] == [("1", "1.0"), ("4", "2.0"), ("6", "2.0")]
 
 
 def test_a_store_with_nothing_to_rank_gives_an_empty_leaderboard(make_run, store_path, tmp_path):
