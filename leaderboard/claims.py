@@ -19,8 +19,10 @@ leaderboard's own, with the run (the seed) as the unit:
 Why intervals of P(X > Y) rather than Holm-corrected rank-sum tests: the exact two-sided rank-sum
 test of five runs against five cannot go below p = 2/252 = 0.0079, so a claim against eight
 competitors, corrected by Holm, could never reach 0.05 (8 x 0.0079 = 0.063) whatever the runs
-showed. The intervals rest on the runs the table has; with fewer than five per method (a partial
-table) they are thin, and each finding names the seeds it rests on.
+showed. A bootstrap over fewer runs than
+:data:`~morphbench.leaderboard.inference.MIN_RUNS_FOR_INTERVALS` (5) cannot show variation they did
+not see (two runs against two, every pair in one order, give the interval [1, 1]), so a comparison
+resting on fewer seeds is shown but not counted: it leaves the claim undecided.
 
 A claim's verdict is one of :class:`Verdict`. A claim about several tasks gets the worst verdict
 of its tasks, in the order contradicted, not shown, undecided, holds: one task that contradicts
@@ -36,6 +38,7 @@ import numpy as np
 
 from morphbench.leaderboard.defaults import CONFIDENCE, DIVERSITY_TOP_PERCENTS, POOL_SEEDS
 from morphbench.leaderboard.inference import (
+    MIN_RUNS_FOR_INTERVALS,
     Interval,
     improvement_interval,
     pooled_improvement_interval,
@@ -74,7 +77,8 @@ class Verdict(TextEnum):
     Attributes:
         CONTRADICTED: the table shows the opposite (e.g. a competitor beats the method claimed best).
         NOT_SHOWN: every method the claim needs is in the table, and it does not show the claim.
-        UNDECIDED: the table lacks methods the claim needs, and what it has does not contradict it.
+        UNDECIDED: the table lacks methods the claim needs, or has them on fewer than five seeds, and
+            what it has does not contradict it.
         HOLDS: the table shows the claim with every method it needs.
     """
 
@@ -235,7 +239,7 @@ def _dominance(table: ClaimTable, task: str, pairs: Sequence[tuple[PlannedMethod
         designs: compare pooled designs (:meth:`ClaimTable.design_improvement`), not final bests.
     """
     measure = table.design_improvement if designs else table.improvement
-    beats, level, trails = [], [], []
+    beats, level, trails, thin = [], [], [], []
     methods = list(dict.fromkeys(m for pair in pairs for m in pair))
     missing = [table.name(m) for m in methods if not table.has(m, task)]
     for x, y in pairs:
@@ -243,17 +247,21 @@ def _dominance(table: ClaimTable, task: str, pairs: Sequence[tuple[PlannedMethod
             continue
         value = measure(x, y, task)
         entry = f"{table.name(named(x, y))} {_interval(value)}"
-        (beats if value.low > EVEN else trails if value.high < EVEN else level).append(entry)
+        if min(table.seeds(x, task), table.seeds(y, task)) < MIN_RUNS_FOR_INTERVALS:
+            thin.append(entry)
+        else:
+            (beats if value.low > EVEN else trails if value.high < EVEN else level).append(entry)
     if trails:
         verdict = Verdict.CONTRADICTED
-    elif missing:
+    elif missing or thin:
         verdict = Verdict.UNDECIDED
     elif need_all:
         verdict = Verdict.HOLDS if not level else Verdict.NOT_SHOWN
     else:
         verdict = Verdict.HOLDS
     parts = [f"{statistic}:"]
-    for title, entries in (("above 0.5", beats), ("not separated from 0.5", level), ("below 0.5", trails)):
+    for title, entries in (("above 0.5", beats), ("not separated from 0.5", level), ("below 0.5", trails),
+                           (f"on fewer than {MIN_RUNS_FOR_INTERVALS} seeds, not counted", thin)):
         if entries:
             parts.append(f"{title}: {', '.join(entries)};")
     if missing:
@@ -298,6 +306,8 @@ def _multitask_helps(table: ClaimTable) -> list[Finding]:
 def _diversity_most_stable(table: ClaimTable) -> list[Finding]:
     compared = list(dict.fromkeys(PAPER_METHODS + COMPETITORS))
     missing = [table.name(m) for m in compared if not all(table.has(m, t) for t in table.tasks)]
+    thin = [table.name(m) for m in compared if table.name(m) not in missing
+            and min(table.seeds(m, t) for t in table.tasks) < MIN_RUNS_FOR_INTERVALS]
     findings = []
     for percent in DIVERSITY_TOP_PERCENTS:
         ranks = table.diversity_ranks(percent)
@@ -309,12 +319,14 @@ def _diversity_most_stable(table: ClaimTable) -> list[Finding]:
         shown = ", ".join(f"{table.name(m)} {average[m]:.2f} (spread {np.std(ranks[m]):.2f})" for m in order)
         ahead = [m for m in order if average[m] < average[MORPHVAE_B]]
         level = [m for m in order if m != MORPHVAE_B and average[m] == average[MORPHVAE_B]]
-        verdict = (Verdict.UNDECIDED if missing else Verdict.CONTRADICTED if ahead else Verdict.NOT_SHOWN if level
-                   else Verdict.HOLDS)
+        verdict = (Verdict.UNDECIDED if missing or thin else Verdict.CONTRADICTED if ahead
+                   else Verdict.NOT_SHOWN if level else Verdict.HOLDS)
         evidence = (f"average rank over {len(table.tasks)} tasks of {len(average)} methods (spread: standard deviation "
                     f"of the ranks): {shown}; the paper: morphvae-b {PAPER_DIVERSITY_RANKS[percent]:.2f} of 7.")
         if missing:
             evidence += f" Not yet in the table: {', '.join(missing)}; the ranks move as they come in."
+        if thin:
+            evidence += f" On fewer than {MIN_RUNS_FOR_INTERVALS} seeds: {', '.join(thin)}."
         findings.append(Finding(f"diversity top {percent:g} %", verdict, evidence))
     return findings
 

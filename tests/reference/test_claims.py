@@ -1,6 +1,6 @@
 """The MorphVAE paper's claims checked on reference tables written with hand-chosen fitness: a claim
 holds only with every method it needs, one competitor ahead contradicts it at once, and a table
-that lacks methods leaves it undecided."""
+that lacks methods, or has them on fewer than five seeds, leaves it undecided."""
 
 from __future__ import annotations
 
@@ -62,6 +62,16 @@ def test_one_competitor_ahead_contradicts_the_claim_even_in_a_partial_table(tmp_
                                "Climber-v0": Verdict.UNDECIDED, "UpStepper-v0": Verdict.UNDECIDED}
     carrier = first.findings[0].evidence
     assert "below 0.5: random 0.00 [0.00, 0.00]" in carrier and "not yet in the table: ga, bo" in carrier
+
+
+def test_comparisons_on_fewer_than_five_seeds_are_shown_but_decide_nothing(tmp_path: Path) -> None:
+    store = tmp_path / "thin.sqlite"
+    seeds = (0, 1, 2)  # every pair in one order: a bootstrap over three runs gives [0, 0]
+    write_method(store, MORPHVAE_H, 1.0, seeds=seeds)
+    write_method(store, PlannedMethod("random"), 9.0, seeds=seeds)
+    first = checks(store)[1]
+    assert first.verdict == Verdict.UNDECIDED
+    assert "on fewer than 5 seeds, not counted: random 0.00 [0.00, 0.00]" in first.findings[0].evidence
 
 
 def test_the_first_claims_hold_only_when_every_competitor_is_beaten(tmp_path: Path) -> None:
