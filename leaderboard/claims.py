@@ -46,6 +46,7 @@ from morphbench.leaderboard.inference import (
 )
 from morphbench.leaderboard.loading import ComparisonKey, Run
 from morphbench.leaderboard.metrics import KeyResult, analyse_key, rank_methods
+from morphbench.leaderboard.tables import escape_markdown
 from morphbench.reference import REFERENCE_PLAN, KeyShape, PlannedMethod, ReferencePlan
 from morphbench.states import TextEnum
 
@@ -370,9 +371,57 @@ def check_claims(table: ClaimTable, claims: Sequence[Claim] = PAPER_CLAIMS) -> l
     return [ClaimCheck(claim, tuple(claim.check(table))) for claim in claims]
 
 
+def reference_claims(key: ComparisonKey, runs: Sequence[Run], confidence: float = CONFIDENCE
+                     ) -> tuple[ClaimTable, list[ClaimCheck]] | None:
+    """The claims checked on the runs of ``key`` when they form a reference table: every method one
+    of the reference's planned methods (one setting each) and MorphVAE among them; else ``None``
+    (a table of other methods says nothing of the paper's claims)."""
+    methods = {PlannedMethod(run.method.optimizer, len(run.method.shared_tasks) > 1) for run in runs}
+    if not methods & {MORPHVAE_H, MORPHVAE_B}:
+        return None
+    try:
+        table = ClaimTable(key, runs, confidence=confidence)
+    except ValueError:
+        return None
+    return table, check_claims(table)
+
+
+SUMMARY_HEADER = ("#", "claim", "source", "decided by", "verdict")
+"""The columns of a table of claims."""
+FINDINGS_HEADER = ("#", "on", "verdict", "evidence")
+"""The columns of a table of findings."""
+
+
+def claim_rows(checks: Sequence[ClaimCheck]) -> tuple[list[tuple[str, ...]], list[tuple[str, ...]]]:
+    """The rows of the two tables a check of claims is shown as: the claims (:data:`SUMMARY_HEADER`)
+    and their findings (:data:`FINDINGS_HEADER`), as text."""
+    summary = [(str(c.claim.number), c.claim.text, c.claim.source, c.claim.decided_by, str(c.verdict)) for c in checks]
+    findings = [(str(c.claim.number), f.scope, str(f.verdict), f.evidence) for c in checks for f in c.findings]
+    return summary, findings
+
+
+def describe_table(table: ClaimTable) -> str:
+    """``3 of 11 methods, seeds 0, 1, 2.``: what a check of claims rests on."""
+    return f"{len(table.labels)} of {len(table.plan.methods)} methods, seeds {', '.join(map(str, table.result.seeds))}."
+
+
+def checks_markdown(table: ClaimTable, checks: Sequence[ClaimCheck]) -> list[str]:
+    """The lines of the Markdown of a check of claims: what it rests on, the claims, the findings."""
+    summary, findings = claim_rows(checks)
+    # Only a finding's scope comes from the runs (a task name); the rest is this module's own text.
+    findings = [(number, escape_markdown(scope), *rest) for number, scope, *rest in findings]
+
+    def rows(header: Sequence[str], body: list[tuple[str, ...]], bold: int | None = None) -> list[str]:
+        cells = [[f"**{text}**" if i == bold else text for i, text in enumerate(row)] for row in body]
+        return ["| " + " | ".join(header) + " |", "|" + "---|" * len(header)] + \
+            ["| " + " | ".join(row) + " |" for row in cells]
+
+    return [describe_table(table), "", *rows(SUMMARY_HEADER, summary, bold=4), "", *rows(FINDINGS_HEADER, findings)]
+
+
 def claims_markdown(tables: Sequence[tuple[ClaimTable, KeyShape | None]]) -> str:
     """The claims checked on each table, in Markdown: per table a summary (claim, statistic, verdict)
-    and the findings per task.
+    and the findings per task (the output of ``bench reference claims``).
 
     Args:
         tables: each table with its shape against the reference's plan (``None``: not measured).
@@ -380,15 +429,5 @@ def claims_markdown(tables: Sequence[tuple[ClaimTable, KeyShape | None]]) -> str
     lines = []
     for table, shape in tables:
         state = "" if shape is None or shape.complete else " (PARTIAL table)"
-        seeds = ", ".join(map(str, table.result.seeds))
-        lines += [f"### {table.result.key.label()}{state}", "",
-                  f"{len(table.labels)} of {len(table.plan.methods)} methods, seeds {seeds}.", "",
-                  "| # | claim | source | decided by | verdict |", "|---|---|---|---|---|"]
-        checks = check_claims(table)
-        lines += [f"| {c.claim.number} | {c.claim.text} | {c.claim.source} | {c.claim.decided_by} | **{c.verdict}** |"
-                  for c in checks]
-        lines += ["", "| # | on | verdict | evidence |", "|---|---|---|---|"]
-        lines += [f"| {c.claim.number} | {f.scope} | {f.verdict} | {f.evidence} |" for c in checks for f in c.findings]
-        lines.append("")
+        lines += [f"### {table.result.key.label()}{state}", "", *checks_markdown(table, check_claims(table)), ""]
     return "\n".join(lines).rstrip() + "\n"
-

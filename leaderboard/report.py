@@ -2,7 +2,8 @@
 
 Layout of the output folder (one sub-folder per comparison key, named by :func:`key_folder`)::
 
-    report.md                      every table in Markdown with links to the figures
+    report.md                      every table in Markdown with links to the figures, and the MorphVAE
+                                   paper's claims checked on a table of the reference's methods
     excluded-runs.csv              runs read but not ranked (running or failed), with the reason
     <key>/tables/<name>.{md,csv,tex,html,json}
     <key>/figures/{curves,boxplots,diversity,critical-difference}.{png,svg}   the paper's figures
@@ -30,6 +31,7 @@ from pathlib import Path
 
 from morphbench.leaderboard import aggregate_plots, plots, summaries
 from morphbench.leaderboard.agreement import annotate, annotate_task_table, note_undiscriminating, task_agreements
+from morphbench.leaderboard.claims import ClaimCheck, ClaimTable, checks_markdown, reference_claims
 from morphbench.leaderboard.diagnostics import diagnostics_csv, diagnostics_figure, method_diagnostics
 from morphbench.leaderboard.aggregates import KeyAggregates, key_aggregates
 from morphbench.leaderboard.defaults import (
@@ -68,6 +70,10 @@ DIAGNOSTICS_CAPTION = ("What each method's optimizer reported per generation (Op
                        "key, one line per task (median over runs with the min-max band), run-wide keys in their "
                        "own panels; numbers in data/diagnostics.csv.")
 """The caption of the diagnostics figures, in the report and on the site."""
+CLAIMS_NOTE = ("Each qualitative claim of the MorphVAE paper, the statistic that decides it, and what these runs "
+               "show (docs/reference.md, \"The paper's claims, checked\"): holds, not shown, contradicted, or "
+               "undecided while methods the claim needs are missing or have fewer than five seeds.")
+"""The legend of the claims checked, in the report and on the site."""
 TASK_FIGURE_FORMATS: tuple[str, ...] = ("png",)
 """Per-task figures (one task's panels, its best designs) are drawn for pages, in PNG only."""
 
@@ -136,6 +142,8 @@ class KeyReport:
         pilot_note: why the pilot analysis is absent, if it was asked for.
         aggregates: the across-task analysis.
         verification: run id -> verification status, for the runs a verification looked at.
+        claims: the MorphVAE paper's claims checked on the key, when its runs form a reference
+            table (:func:`~morphbench.leaderboard.claims.reference_claims`); else ``None``.
     """
 
     result: KeyResult
@@ -150,6 +158,7 @@ class KeyReport:
     task_figures: dict[str, tuple[str, str, str]] = field(default_factory=dict)
     diagnostics: dict[str, list[str]] = field(default_factory=dict)
     pilot_note: str = ""
+    claims: tuple[ClaimTable, list[ClaimCheck]] | None = None
 
 
 def key_folder(key: ComparisonKey) -> str:
@@ -189,7 +198,9 @@ def build_report(dataset: Dataset, out: str | os.PathLike[str], options: ReportO
     reports = []
     for result in analyse(dataset, options.fractions, options.top_percents, options.confidence,
                           options.diversity_pooling):
-        reports.append(_write_key(result, out, options, statuses, study))
+        report = _write_key(result, out, options, statuses, study)
+        report.claims = reference_claims(result.key, dataset.runs_of(result.key), options.confidence)
+        reports.append(report)
     _write_excluded(dataset, out)
     (out / "report.md").write_text(_markdown_report(dataset, reports), encoding="utf-8")
     return reports
@@ -399,6 +410,9 @@ def _markdown_report(dataset: Dataset, reports: list[KeyReport]) -> str:
                       ""]
         for table in report.tables:
             lines += [table.to_markdown(), ""]
+        if report.claims is not None:
+            lines += ["### The MorphVAE paper's claims, checked on this table", "", escape_markdown(CLAIMS_NOTE), "",
+                      *checks_markdown(*report.claims), ""]
     if dataset.excluded:
         lines += ["## Runs not ranked", ""]
         lines += [f"- `{e.record.run_id}` {escape_markdown(e.record.spec.label())}: {escape_markdown(e.why)}"

@@ -4,8 +4,9 @@ The site is the report (:mod:`morphbench.leaderboard.report`: tables in every fo
 figures) plus HTML pages::
 
     index.html                     overall ranking per comparison key, paper figures, the optimizers'
-                                   diagnostics figures, all tables, links to the task pages and to
-                                   every table's CSV and JSON
+                                   diagnostics figures, all tables, the MorphVAE paper's claims
+                                   checked (on a table of the reference's methods), links to the
+                                   task pages and to every table's CSV and JSON
     style.css
     <key>/task-<task>.html         one task: its table, gallery (best designs in their world, the top
                                    few animated), curves, boxplot, diversity, best designs, archive
@@ -26,10 +27,19 @@ from importlib.metadata import PackageNotFoundError, version
 from pathlib import Path
 from urllib.parse import quote
 
+from morphbench.leaderboard.claims import (
+    FINDINGS_HEADER,
+    SUMMARY_HEADER,
+    ClaimCheck,
+    ClaimTable,
+    claim_rows,
+    describe_table,
+)
 from morphbench.leaderboard.loading import Dataset
 from morphbench.leaderboard.naming import file_stem
 from morphbench.leaderboard.gallery import Gallery, render_gallery
 from morphbench.leaderboard.report import (
+    CLAIMS_NOTE,
     DIAGNOSTICS_CAPTION,
     KeyReport,
     ReportOptions,
@@ -208,6 +218,8 @@ def _index_page(dataset: Dataset, reports: list[KeyReport]) -> str:
                             f'<div class="table-scroll">{table.to_html()}</div></details>')
             else:
                 body.append(f'<div class="table-scroll">{table.to_html()}</div>')
+        if report.claims is not None:
+            body.append(_claims_html(*report.claims))
         body += ["<h3>Data</h3>", _downloads(report.tables, prefix),
                  f'<p class="note">Behind the figures: <a href="{_href(prefix + "data/curves.csv")}">curves.csv</a> '
                  f'(mean max fitness and band per evaluation), <a href="{_href(prefix + "data/run-results.csv")}">'
@@ -218,6 +230,25 @@ def _index_page(dataset: Dataset, reports: list[KeyReport]) -> str:
                  f"({html.escape(e.store.name)}): {html.escape(e.why)}</li>" for e in dataset.excluded]
         body.append('</ul><p class="note">Also in <a href="excluded-runs.csv">excluded-runs.csv</a>.</p></section>')
     return _page("morphbench leaderboard", body, "style.css")
+
+
+def _claims_html(table: ClaimTable, checks: Sequence[ClaimCheck]) -> str:
+    """The MorphVAE paper's claims checked on a key: what they rest on, the claims and the findings."""
+    summary, findings = claim_rows(checks)
+
+    def rows(header: Sequence[str], body: list[tuple[str, ...]], caption: str) -> str:
+        head = "".join(f'<th scope="col">{html.escape(h)}</th>' for h in header)
+        lines = "".join("<tr>" + "".join(f"<td>{html.escape(text)}</td>" for text in row) + "</tr>" for row in body)
+        return (f'<div class="table-scroll"><table class="results"><caption>{html.escape(caption)}</caption>'
+                f"<thead><tr>{head}</tr></thead><tbody>{lines}</tbody></table></div>")
+
+    return "".join([
+        "<h3>The MorphVAE paper's claims, checked on this table</h3>",
+        f'<p class="note">{html.escape(CLAIMS_NOTE)} {html.escape(describe_table(table))}</p>',
+        rows(SUMMARY_HEADER, summary, "The claims"),
+        f"<details><summary>What the runs show, per claim and task</summary>"
+        f"{rows(FINDINGS_HEADER, findings, 'The findings')}</details>",
+    ])
 
 
 def _task_page(report: KeyReport, task: str, gallery: Gallery) -> str:

@@ -145,3 +145,32 @@ def test_morphvae_b_level_with_the_others_does_not_show_the_diversity_claim(tmp_
     for method in (MORPHVAE_B, MORPHVAE_H, *COMPETITORS):
         write_method(store, method, 1.0, spread=0.0, designs=NEARLY_ONE_DESIGN, steps=(0, 0, 0, 0))
     assert checks(store)[4].verdict == Verdict.NOT_SHOWN
+
+
+def test_the_report_and_the_site_check_the_claims_on_a_table_of_the_references_methods(tmp_path: Path) -> None:
+    from morphbench.leaderboard.report import ReportOptions
+    from morphbench.leaderboard.site import build_site
+
+    store = tmp_path / "reference.sqlite"
+    write_method(store, MORPHVAE_H, 5.0)
+    write_method(store, PlannedMethod("random"), 1.0)
+    build_site(load_stores([store]), tmp_path / "site", ReportOptions(gallery=False, figure_formats=("png",)))
+    index = (tmp_path / "site" / "index.html").read_text()
+    assert "<h3>The MorphVAE paper's claims, checked on this table</h3>" in index
+    assert "<td>MorphVAE-H outperforms the other methods on Carrier-v0" in index
+    assert "2 of 11 methods, seeds 0, 1, 2, 3, 4." in index
+    report = (tmp_path / "site" / "report.md").read_text()
+    assert "### The MorphVAE paper's claims, checked on this table" in report and "| 7 | Walker-v0 | undecided |" in report
+
+
+def test_a_table_without_morphvae_or_with_methods_outside_the_plan_has_no_claims(tmp_path: Path) -> None:
+    from morphbench.leaderboard.claims import reference_claims
+
+    baselines, mine = tmp_path / "baselines.sqlite", tmp_path / "mine.sqlite"
+    write_method(baselines, PlannedMethod("random"), 1.0)
+    write_method(mine, MORPHVAE_H, 5.0)
+    write_run(mine, "hillclimber", {"Walker-v0": [1.0, 2.0, 3.0, 4.0]})
+    for path in (baselines, mine):
+        dataset = load_stores([path])
+        (key,) = dataset.keys()
+        assert reference_claims(key, dataset.runs_of(key)) is None
