@@ -29,12 +29,12 @@ NEARLY_ONE_DESIGN = ["1" * 25, "1" * 24 + "2", "1" * 24 + "3", "1" * 24 + "4"]
 
 
 def write_method(path: Path, method: PlannedMethod, level: float | dict[str, float], seeds: Sequence[int] = SEEDS,
-                 spread: float = 0.1, designs: Sequence[str] | None = None, steps: Sequence[float] = (3, 2, 1, 0)
-                 ) -> None:
-    """Runs of a planned method on the plan's tasks: run of seed s scores ``level + spread * s`` on a
-    task (``level`` per task, or one for all) minus each of ``steps``, one evaluation per step."""
-    levels = level if isinstance(level, dict) else dict.fromkeys(REFERENCE_PLAN.tasks, level)
-    groups = [tuple(REFERENCE_PLAN.tasks)] if method.shared else [(task,) for task in REFERENCE_PLAN.tasks]
+                 spread: float = 0.1, designs: Sequence[str] | None = None, steps: Sequence[float] = (3, 2, 1, 0),
+                 tasks: Sequence[str] = REFERENCE_PLAN.tasks) -> None:
+    """Runs of a planned method on ``tasks``: run of seed s scores ``level + spread * s`` on a task
+    (``level`` per task, or one for all) minus each of ``steps``, one evaluation per step."""
+    levels = level if isinstance(level, dict) else dict.fromkeys(tasks, level)
+    groups = [tuple(tasks)] if method.shared else [(task,) for task in tasks]
     for tasks in groups:
         for seed in seeds:
             fitness = {task: [levels[task] + spread * seed - step for step in steps] for task in tasks}
@@ -151,9 +151,9 @@ def test_the_report_and_the_site_check_the_claims_on_a_table_of_the_references_m
     from morphbench.leaderboard.report import ReportOptions
     from morphbench.leaderboard.site import build_site
 
-    store = tmp_path / "reference.sqlite"
-    write_method(store, MORPHVAE_H, 5.0)
-    write_method(store, PlannedMethod("random"), 1.0)
+    store, tasks = tmp_path / "reference.sqlite", ("Carrier-v0", "Walker-v0")
+    write_method(store, MORPHVAE_H, 5.0, tasks=tasks)
+    write_method(store, PlannedMethod("random"), 1.0, tasks=tasks)
     build_site(load_stores([store]), tmp_path / "site", ReportOptions(gallery=False, figure_formats=("png",)))
     index = (tmp_path / "site" / "index.html").read_text()
     assert "<h3>The MorphVAE paper's claims, checked on this table</h3>" in index
