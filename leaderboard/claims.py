@@ -44,7 +44,7 @@ from morphbench.leaderboard.inference import (
     pooled_improvement_interval,
     stable_rng,
 )
-from morphbench.leaderboard.loading import ComparisonKey, Run
+from morphbench.leaderboard.loading import ComparisonKey, Method, Run
 from morphbench.leaderboard.metrics import KeyResult, analyse_key, rank_methods
 from morphbench.leaderboard.tables import escape_markdown
 from morphbench.reference import REFERENCE_PLAN, KeyShape, PlannedMethod, ReferencePlan
@@ -94,7 +94,7 @@ class Finding:
     """A claim on one task (or, for a claim over all tasks, on the table).
 
     Attributes:
-        scope: the task, or ``"all tasks"``.
+        scope: the task, or what a claim over all tasks is checked on (``diversity top 10 %``).
         verdict: what the table says.
         evidence: the statistics behind it, one sentence.
     """
@@ -137,6 +137,11 @@ class ClaimCheck:
         return min((f.verdict for f in self.findings), key=order.index, default=Verdict.UNDECIDED)
 
 
+def planned_method(method: Method) -> PlannedMethod:
+    """The reference's planned method a leaderboard method is (whether or not the plan holds it)."""
+    return PlannedMethod(method.optimizer, len(method.shared_tasks) > 1)
+
+
 class ClaimTable:
     """The runs of one comparison key, with the statistics the claims compare methods by.
 
@@ -157,19 +162,15 @@ class ClaimTable:
         self.result: KeyResult = analyse_key(key, runs, confidence=confidence)
         self.labels: dict[PlannedMethod, str] = {}
         for label, method in self.result.methods.items():
-            planned = PlannedMethod(method.optimizer, len(method.shared_tasks) > 1)
+            planned = planned_method(method)
             if planned not in plan.methods:
                 raise ValueError(f"{label} is not a method of the reference's plan: check claims on a reference table")
             if planned in self.labels:
                 raise ValueError(f"{plan.describe(planned)} has runs of two parameter settings ({self.labels[planned]}, "
                                  f"{label}): a reference table holds one per method")
             self.labels[planned] = label
-        compared = [run for run in self.result.runs if self._planned(run) in PAPER_METHODS + COMPETITORS]
+        compared = [run for run in self.result.runs if planned_method(run.method) in PAPER_METHODS + COMPETITORS]
         self._pooled = analyse_key(key, compared, confidence=confidence, diversity_pooling=POOL_SEEDS) if compared else None
-
-    @staticmethod
-    def _planned(run: Run) -> PlannedMethod:
-        return PlannedMethod(run.method.optimizer, len(run.method.shared_tasks) > 1)
 
     @property
     def tasks(self) -> list[str]:
@@ -209,7 +210,7 @@ class ClaimTable:
         ranks: dict[PlannedMethod, list[float]] = {}
         if self._pooled is None:
             return ranks
-        by_label = {label: PlannedMethod(m.optimizer, len(m.shared_tasks) > 1) for label, m in self._pooled.methods.items()}
+        by_label = {label: planned_method(method) for label, method in self._pooled.methods.items()}
         for task in self._pooled.tasks.values():
             values = {label: result.diversity.get(percent) for label, result in task.methods.items()}
             for label, rank in rank_methods(values, higher_is_better=True).items():
@@ -376,7 +377,7 @@ def reference_claims(key: ComparisonKey, runs: Sequence[Run], confidence: float 
     """The claims checked on the runs of ``key`` when they form a reference table: every method one
     of the reference's planned methods (one setting each) and MorphVAE among them; else ``None``
     (a table of other methods says nothing of the paper's claims)."""
-    methods = {PlannedMethod(run.method.optimizer, len(run.method.shared_tasks) > 1) for run in runs}
+    methods = {planned_method(run.method) for run in runs}
     if not methods & {MORPHVAE_H, MORPHVAE_B}:
         return None
     try:
