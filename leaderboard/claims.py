@@ -150,8 +150,9 @@ class ClaimTable:
     """
 
     def __init__(self, key: ComparisonKey, runs: Sequence[Run], plan: ReferencePlan = REFERENCE_PLAN,
-                 confidence: float = CONFIDENCE) -> None:
-        """Analyse the runs of ``key`` (every run must be a method of ``plan``).
+                 confidence: float = CONFIDENCE, result: KeyResult | None = None) -> None:
+        """Analyse the runs of ``key`` (every run must be a method of ``plan``); ``result``: their
+        analysis when the caller has it already (the report), so it is not done twice.
 
         Raises:
             ValueError: a run is outside the plan, or a planned method has runs of two parameter
@@ -159,7 +160,7 @@ class ClaimTable:
         """
         self.plan = plan
         self.confidence = confidence
-        self.result: KeyResult = analyse_key(key, runs, confidence=confidence)
+        self.result: KeyResult = result if result is not None else analyse_key(key, runs, confidence=confidence)
         self.labels: dict[PlannedMethod, str] = {}
         for label, method in self.result.methods.items():
             planned = planned_method(method)
@@ -372,16 +373,17 @@ def check_claims(table: ClaimTable, claims: Sequence[Claim] = PAPER_CLAIMS) -> l
     return [ClaimCheck(claim, tuple(claim.check(table))) for claim in claims]
 
 
-def reference_claims(key: ComparisonKey, runs: Sequence[Run], confidence: float = CONFIDENCE
-                     ) -> tuple[ClaimTable, list[ClaimCheck]] | None:
+def reference_claims(key: ComparisonKey, runs: Sequence[Run], confidence: float = CONFIDENCE,
+                     result: KeyResult | None = None) -> tuple[ClaimTable, list[ClaimCheck]] | None:
     """The claims checked on the runs of ``key`` when they form a reference table: every method one
     of the reference's planned methods (one setting each) and MorphVAE among them; else ``None``
-    (a table of other methods says nothing of the paper's claims)."""
+    (a table of other methods says nothing of the paper's claims). ``result``: the runs' analysis,
+    when the caller has it."""
     methods = {planned_method(run.method) for run in runs}
     if not methods & {MORPHVAE_H, MORPHVAE_B}:
         return None
     try:
-        table = ClaimTable(key, runs, confidence=confidence)
+        table = ClaimTable(key, runs, confidence=confidence, result=result)
     except ValueError:
         return None
     return table, check_claims(table)

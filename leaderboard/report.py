@@ -199,7 +199,7 @@ def build_report(dataset: Dataset, out: str | os.PathLike[str], options: ReportO
     for result in analyse(dataset, options.fractions, options.top_percents, options.confidence,
                           options.diversity_pooling):
         report = _write_key(result, out, options, statuses, study)
-        report.claims = reference_claims(result.key, dataset.runs_of(result.key), options.confidence)
+        report.claims = reference_claims(result.key, dataset.runs_of(result.key), options.confidence, result)
         reports.append(report)
     _write_excluded(dataset, out)
     (out / "report.md").write_text(_markdown_report(dataset, reports), encoding="utf-8")
