@@ -356,8 +356,28 @@ def git_revision() -> str:
 
 
 @functools.lru_cache(maxsize=1)
+def floating_point_kernels() -> dict[str, list[str]]:
+    """What chooses the compiled kernels of this machine's floating-point arithmetic.
+
+    Returns ``{"simd": [...], "blas": [...]}``: the SIMD extensions numpy's loops dispatch to
+    (its baseline and those found at run time, e.g. ``["X86_V2", "X86_V3"]``) and the core of
+    each BLAS numpy and torch loaded (e.g. ``["openblas Haswell"]``). The simulator's matrix
+    products and ``einsum`` run these kernels, whose vector widths and fused multiply-adds
+    change the last bits of a result, so two CPUs that differ here may record fitnesses that
+    differ in their last digits. A run records them so that ``bench verify`` can name another
+    CPU as the cause of such a record (docs/verify.md).
+    """
+    from threadpoolctl import threadpool_info
+
+    extensions = np.show_config(mode="dicts")["SIMD Extensions"]
+    blas = sorted({f"{info['internal_api']} {info.get('architecture') or 'unknown'}"
+                   for info in threadpool_info() if info.get("user_api") == "blas"})
+    return {"simd": [*extensions["baseline"], *extensions["found"]], "blas": blas}
+
+
 def machine() -> dict[str, Any]:
-    """The machine a run started on: host, platform, Python, cores and key package versions."""
+    """The machine a run started on: host, platform, Python, cores, the kernels of its
+    floating-point arithmetic (:func:`floating_point_kernels`) and key package versions."""
     from importlib.metadata import PackageNotFoundError, version
 
     packages = {}
@@ -372,6 +392,7 @@ def machine() -> dict[str, Any]:
         "machine": platform.machine(),
         "python": platform.python_version(),
         "cpus": os.cpu_count(),
+        **floating_point_kernels(),
         "packages": packages,
     }
 

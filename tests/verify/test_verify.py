@@ -12,7 +12,8 @@ from morphbench.registry import TASKS
 from morphbench.sim import SIM_VERSION
 from morphbench.states import VerificationStatus
 from morphbench.store import RunStore
-from morphbench.verify import sample_records, statuses, verify_stores
+from morphbench.harness import floating_point_kernels
+from morphbench.verify import CROSS_CPU_RTOL, sample_records, statuses, verify_stores
 
 from tests.verify._stores import MATCH_BUDGET, bench, make_store, run_ids, sql, uninstall
 
@@ -175,11 +176,35 @@ class Constant(Protocol):
 '''
 
 
-def test_rtol_accepts_a_difference_that_bit_identity_refuses(match_store: Path, capsys) -> None:
+def test_rtol_accepts_a_difference_that_bit_identity_refuses_and_the_report_says_so(match_store: Path, capsys) -> None:
     run_id = run_ids(match_store)["random/none"]
     sql(match_store, f"UPDATE evaluations SET fitness = fitness * (1 + 1e-12) WHERE run_id = '{run_id}' AND idx = 0")
     assert bench("verify", "--store", match_store, "--all", "--no-replay", *INLINE) == 1
-    assert bench("verify", "--store", match_store, "--all", "--no-replay", "--rtol", "1e-9", *INLINE) == 0
+    last = capsys.readouterr().out.strip().splitlines()[-1]
+    assert last.startswith("note: every differing fitness is within a relative 1.0e-12 of its record")
+    assert last.endswith(f"--rtol {CROSS_CPU_RTOL:g} accepts them")
+    assert bench("verify", "--store", match_store, "--all", "--no-replay", "--rtol", CROSS_CPU_RTOL, *INLINE) == 0
+
+
+def test_a_difference_larger_than_another_cpus_gets_no_note(match_store: Path, capsys) -> None:
+    run_id = run_ids(match_store)["random/none"]
+    sql(match_store, f"UPDATE evaluations SET fitness = fitness * (1 + 1e-12) WHERE run_id = '{run_id}' AND idx = 0",
+        f"UPDATE evaluations SET fitness = fitness + 0.25 WHERE run_id = '{run_id}' AND idx = 1")
+    assert bench("verify", "--store", match_store, "--all", "--no-replay", *INLINE) == 1
+    assert "note: every differing fitness" not in capsys.readouterr().out
+
+
+def test_a_run_records_its_floating_point_kernels_and_verify_names_another_cpus(match_store: Path, capsys) -> None:
+    run_id = run_ids(match_store)["random/none"]
+    with RunStore(match_store, readonly=True) as store:
+        recorded = next(run for run in store.runs() if run.run_id == run_id).provenance.machine
+    here = floating_point_kernels()
+    assert {name: recorded[name] for name in here} == here and here["simd"]
+    sql(match_store, f"UPDATE evaluations SET fitness = fitness * (1 + 1e-12) WHERE run_id = '{run_id}' AND idx = 0",
+        f"""UPDATE runs SET machine = json_set(machine, '$.simd', json('["X86_V2","X86_V4"]')) WHERE run_id = '{run_id}'""")
+    assert bench("verify", "--store", match_store, "--all", "--no-replay", *INLINE) == 1
+    expected = f"another CPU's kernels (simd X86_V2+X86_V4 recorded, {'+'.join(here['simd'])} here), floating point may differ"
+    assert expected in capsys.readouterr().out
 
 
 def test_the_sample_takes_each_tasks_best_first_and_depends_on_the_seed(match_store: Path) -> None:
