@@ -78,17 +78,6 @@ DEFAULT_SAMPLE = 5
 """Records re-evaluated per run by default: each task's best, then random ones (minutes for a store)."""
 DEFAULT_SEED = 0
 """Seed of the sample of records."""
-CROSS_CPU_RTOL = 1e-9
-"""The ``--rtol`` that accepts honest records made on another x86-64 CPU.
-
-Measured on the shipped reference (docs/verify.md): its records made on an AVX-512 machine,
-re-simulated on an AVX2 one (OpenBLAS's Haswell kernels), differed in
-166 of 190 sampled records, by a median relative 9e-16 and at most 1.7e-10 (a fitness of
--1.6e-6; in absolute terms at most 2.3e-13). The simulator's dynamics reproduce to the bit
-(tests/sim/test_bit_identity.py); the matrix products the rewards are measured with (a body's
-centre of mass) round differently under another BLAS kernel. 1e-9 leaves a margin of five over
-the largest, far below the four significant digits a table shows.
-"""
 EXIT_OK, EXIT_FAILED, EXIT_USAGE = 0, 1, 2
 UNKNOWN = "unknown"
 """What the store records for a version it was not given."""
@@ -449,17 +438,34 @@ def mismatch_causes(run: RunRecord, task: str) -> str:
     here = git_revision()
     if "unknown" not in (run.provenance.git_revision, here) and run.provenance.git_revision != here:
         causes.append(f"source revision {run.provenance.git_revision} recorded, {here} installed")
-    causes += _machine_causes(run.provenance.machine, machine())
+    causes += _machine_causes(run.provenance.machine, machine(), run.spec.protocol)
     if not causes:
         return "real mismatch: same versions and platform, the record does not reproduce"
     return "possible causes: " + "; ".join(causes)
 
 
-def _machine_causes(recorded: Mapping[str, Any], here: Mapping[str, Any]) -> list[str]:
+def cross_cpu_rtol(protocol: str) -> float | None:
+    """The installed ``protocol``'s :attr:`~morphbench.protocols.base.Protocol.cross_cpu_rtol`;
+    ``None`` when it declares none, is not installed, or the run has no protocol (a synthetic
+    task's arithmetic was never measured across CPUs)."""
+    if protocol == NO_PROTOCOL:
+        return None
+    try:
+        return PROTOCOLS.get(protocol).cross_cpu_rtol
+    except RegistryError:
+        return None
+
+
+def _machine_causes(recorded: Mapping[str, Any], here: Mapping[str, Any], protocol: str) -> list[str]:
     """How the recording machine's floating point may differ from this one's: the kernels
     recorded from morphbench 0.2 on (:func:`morphbench.harness.floating_point_kernels`), else
-    the processor and operating system."""
-    hint = f"floating point may differ in the last digits: see --rtol (e.g. --rtol {CROSS_CPU_RTOL:g})"
+    the processor and operating system; with what that means for ``protocol``'s records."""
+    tolerance = cross_cpu_rtol(protocol)
+    if tolerance is None:
+        hint = (f"{protocol} records reproduce only on the kind of CPU they were made on, as its search carries "
+                "a last-digit difference on (docs/verify.md)")
+    else:
+        hint = f"floating point may differ in the last digits: --rtol {tolerance:g} accepts another CPU's"
     kernels = [
         f"{name} {'+'.join(recorded[name]) or 'none'} recorded, {'+'.join(here[name]) or 'none'} here"
         for name in ("simd", "blas")
@@ -669,24 +675,27 @@ def format_report(verifications: Sequence[RunVerification]) -> list[str]:
     lines.append(
         f"{len(verifications)} run(s): " + ", ".join(f"{counts[status]} {status}" for status in VerificationStatus)
     )
-    drift = _largest_relative_difference(verifications)
-    if drift is not None and drift <= CROSS_CPU_RTOL:
+    drifts = _cross_cpu_drifts(verifications)
+    if drifts and all(tolerance is not None and drift <= tolerance for drift, tolerance in drifts):
+        largest = max(drift for drift, _ in drifts)
+        accepting = max(tolerance for _, tolerance in drifts if tolerance is not None)
         lines.append(
-            f"note: every differing fitness is within a relative {drift:.1e} of its record, the size of the "
-            f"floating-point differences between CPUs (docs/verify.md); --rtol {CROSS_CPU_RTOL:g} accepts them"
+            f"note: every differing fitness is within a relative {largest:.1e} of its record, the size of the "
+            f"floating-point differences between CPUs for its protocol (docs/verify.md); --rtol {accepting:g} "
+            "accepts them"
         )
     return lines
 
 
-def _largest_relative_difference(verifications: Sequence[RunVerification]) -> float | None:
-    """The largest relative difference of a re-evaluated fitness from its record, over the
-    records that did not reproduce; ``None`` when none differs in its fitness alone."""
-    differences = [
-        abs(check.recorded - check.replayed) / max(abs(check.recorded), abs(check.replayed))
+def _cross_cpu_drifts(verifications: Sequence[RunVerification]) -> list[tuple[float, float | None]]:
+    """(relative difference from its record, its protocol's cross-CPU tolerance) of every
+    re-evaluated fitness that did not reproduce."""
+    return [
+        (abs(check.recorded - check.replayed) / max(abs(check.recorded), abs(check.replayed)),
+         cross_cpu_rtol(v.run.spec.protocol))
         for v in verifications for check in v.checks
         if check.reproduced is False and check.replayed is not None and check.recorded != check.replayed
     ]
-    return max(differences, default=None)
 
 
 def register_command(subparsers: Any) -> None:

@@ -45,6 +45,11 @@ class Protocol(ABC):
     """Parameters that decide only what an evaluation keeps or how long it may take, never its
     fitness: runs that differ only in them measure the same thing (the protocol-fidelity study's
     agreement applies to both)."""
+    cross_cpu_rtol: ClassVar[float | None] = None
+    """The relative tolerance within which this protocol's records reproduce on another kind of
+    CPU (``bench verify --rtol``), or ``None`` when they do not: a protocol that tunes or trains
+    a controller carries a last-digit difference of one CPU's kernels into its search, which
+    then goes elsewhere. Declared from a measurement (docs/verify.md)."""
 
     def __init_subclass__(cls, **kwargs: Any) -> None:
         super().__init_subclass__(**kwargs)

@@ -40,6 +40,17 @@ class SineProtocol(Protocol):
         "wavelength": Param(DEFAULT_WAVELENGTH, "travelling-wave length along x in voxels", low=0.5, high=1000.0),
         KEEP_ACTIONS: Param(False, f"keep the episode's actions as the artifact {ACTIONS_ARTIFACT}"),
     }
+    cross_cpu_rtol: ClassVar[float | None] = 1e-9
+    """Honest records made on another x86-64 CPU reproduce within this relative tolerance.
+
+    Measured on the shipped reference (docs/verify.md): its records made on an AVX-512 machine,
+    re-simulated on an AVX2 one (OpenBLAS's Haswell kernels), differed in
+    166 of 190 sampled records, by a median relative 9e-16 and at most 1.7e-10 (a fitness of
+    -1.6e-6; in absolute terms at most 2.3e-13). The simulator's dynamics reproduce to the bit
+    (tests/sim/test_bit_identity.py); the matrix products the rewards are measured with (a body's
+    centre of mass) round differently under another BLAS kernel. 1e-9 leaves a margin of five over
+    the largest, far below the four significant digits a table shows.
+    """
 
     def gait(self, design: np.ndarray) -> SineGait:
         """The gait this protocol plays on ``design``."""

@@ -5,8 +5,8 @@ are its finished cells times 1000 (and, once no table is partial, `bench referen
 passes); the fast one verifies a sample of one random-search run of each `sine` table (the
 cheapest protocol; every run's records are checked against the rules), and the slow one is the
 acceptance check `bench verify --reference --sample 5` over every run. Both re-simulate within
-`CROSS_CPU_RTOL`: the reference was recorded on more than one kind of CPU, whose floating point
-differs in the last digits (docs/verify.md).
+`sine`'s `cross_cpu_rtol`: the reference was recorded on more than one kind of CPU, whose floating
+point differs in the last digits (docs/verify.md).
 """
 
 from __future__ import annotations
@@ -23,10 +23,11 @@ from morphbench.reference import (
     REFERENCE_BUDGET,
     load_manifest,
 )
+from morphbench.protocols.sine import SineProtocol
 from morphbench.store import RunStore
-from morphbench.verify import CROSS_CPU_RTOL
 from tests.verify._stores import bench
 
+SINE_CROSS_CPU_RTOL = SineProtocol.cross_cpu_rtol
 SHIPS = (PACKAGE_FOLDER / MANIFEST_FILE).is_file()
 needs_shipped = pytest.mark.skipif(not SHIPS, reason="no reference ships with this install yet")
 SHIPS_COMPLETE = SHIPS and all(shape.complete for shape in load_manifest(PACKAGE_FOLDER).keys)
@@ -84,14 +85,14 @@ def test_a_random_search_run_of_each_sine_table_of_the_shipped_reference_verifie
             if run.spec.optimizer == "random" and run.spec.protocol == "sine":
                 chosen.setdefault(str(run.spec.protocol_params) + str(run.spec.budget), run.run_id)
     assert chosen, "the shipped reference holds no random-search run under sine"
-    assert bench("verify", "--reference", "--run", *chosen.values(), "--sample", 5, "--rtol", CROSS_CPU_RTOL,
+    assert bench("verify", "--reference", "--run", *chosen.values(), "--sample", 5, "--rtol", SINE_CROSS_CPU_RTOL,
                  "--executor", "inline") == 0
 
 
 @needs_shipped
 @pytest.mark.slow
 def test_the_shipped_reference_passes_verify_on_a_sample_of_five(shipped: Path) -> None:
-    assert bench("verify", "--reference", "--sample", 5, "--rtol", CROSS_CPU_RTOL) == 0
+    assert bench("verify", "--reference", "--sample", 5, "--rtol", SINE_CROSS_CPU_RTOL) == 0
 
 
 HEADLINE_START = "<!-- reference headline: the output of `bench reference headline` -->"

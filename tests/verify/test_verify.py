@@ -8,12 +8,12 @@ import pytest
 
 from morphbench.design import DesignSpace
 from morphbench.executors import InlineExecutor
-from morphbench.registry import TASKS
+from morphbench.registry import PROTOCOLS, TASKS
 from morphbench.sim import SIM_VERSION
 from morphbench.states import VerificationStatus
 from morphbench.store import RunStore
 from morphbench.harness import floating_point_kernels
-from morphbench.verify import CROSS_CPU_RTOL, sample_records, statuses, verify_stores
+from morphbench.verify import sample_records, statuses, verify_stores
 
 from tests.verify._stores import MATCH_BUDGET, bench, make_store, run_ids, sql, uninstall
 
@@ -176,35 +176,52 @@ class Constant(Protocol):
 '''
 
 
-def test_rtol_accepts_a_difference_that_bit_identity_refuses_and_the_report_says_so(match_store: Path, capsys) -> None:
+def test_rtol_accepts_a_difference_that_bit_identity_refuses(match_store: Path) -> None:
     run_id = run_ids(match_store)["random/none"]
     sql(match_store, f"UPDATE evaluations SET fitness = fitness * (1 + 1e-12) WHERE run_id = '{run_id}' AND idx = 0")
     assert bench("verify", "--store", match_store, "--all", "--no-replay", *INLINE) == 1
+    assert bench("verify", "--store", match_store, "--all", "--no-replay", "--rtol", "1e-9", *INLINE) == 0
+
+
+def _nudge_and_verify(store: Path, run_id: str, *changes: str) -> int:
+    """Scale the run's first record by 1 + 1e-12 (another CPU's last digits), apply ``changes``,
+    and verify the run's records; returns the exit status."""
+    sql(store, f"UPDATE evaluations SET fitness = fitness * (1 + 1e-12) WHERE run_id = '{run_id}' AND idx = 0", *changes)
+    return bench("verify", "--store", store, "--run", run_id, "--all", "--no-replay", *INLINE)
+
+
+def test_a_sine_record_off_in_its_last_digits_is_refused_with_a_note_that_names_the_tolerance(
+        walker_store: Path, capsys) -> None:
+    run_id = run_ids(walker_store)["random/sine"]
+    tolerance = PROTOCOLS.get("sine").cross_cpu_rtol
+    assert _nudge_and_verify(walker_store, run_id) == 1
     last = capsys.readouterr().out.strip().splitlines()[-1]
     assert last.startswith("note: every differing fitness is within a relative 1.0e-12 of its record")
-    assert last.endswith(f"--rtol {CROSS_CPU_RTOL:g} accepts them")
-    assert bench("verify", "--store", match_store, "--all", "--no-replay", "--rtol", CROSS_CPU_RTOL, *INLINE) == 0
+    assert last.endswith(f"--rtol {tolerance:g} accepts them")
+    assert bench("verify", "--store", walker_store, "--run", run_id, "--all", "--no-replay", "--rtol", tolerance, *INLINE) == 0
 
 
-def test_a_difference_larger_than_another_cpus_gets_no_note(match_store: Path, capsys) -> None:
-    run_id = run_ids(match_store)["random/none"]
-    sql(match_store, f"UPDATE evaluations SET fitness = fitness * (1 + 1e-12) WHERE run_id = '{run_id}' AND idx = 0",
-        f"UPDATE evaluations SET fitness = fitness + 0.25 WHERE run_id = '{run_id}' AND idx = 1")
-    assert bench("verify", "--store", match_store, "--all", "--no-replay", *INLINE) == 1
+def test_a_difference_larger_than_another_cpus_gets_no_note(walker_store: Path, capsys) -> None:
+    run_id = run_ids(walker_store)["random/sine"]
+    assert _nudge_and_verify(walker_store, run_id,
+                             f"UPDATE evaluations SET fitness = fitness + 0.25 WHERE run_id = '{run_id}' AND idx = 1") == 1
     assert "note: every differing fitness" not in capsys.readouterr().out
 
 
-def test_a_run_records_its_floating_point_kernels_and_verify_names_another_cpus(match_store: Path, capsys) -> None:
-    run_id = run_ids(match_store)["random/none"]
-    with RunStore(match_store, readonly=True) as store:
-        recorded = next(run for run in store.runs() if run.run_id == run_id).provenance.machine
+def test_a_run_records_its_floating_point_kernels_and_verify_names_another_cpus(walker_store: Path, capsys) -> None:
+    runs = run_ids(walker_store)
+    with RunStore(walker_store, readonly=True) as store:
+        recorded = next(run for run in store.runs() if run.run_id == runs["random/sine"]).provenance.machine
     here = floating_point_kernels()
     assert {name: recorded[name] for name in here} == here and here["simd"]
-    sql(match_store, f"UPDATE evaluations SET fitness = fitness * (1 + 1e-12) WHERE run_id = '{run_id}' AND idx = 0",
-        f"""UPDATE runs SET machine = json_set(machine, '$.simd', json('["X86_V2","X86_V4"]')) WHERE run_id = '{run_id}'""")
-    assert bench("verify", "--store", match_store, "--all", "--no-replay", *INLINE) == 1
-    expected = f"another CPU's kernels (simd X86_V2+X86_V4 recorded, {'+'.join(here['simd'])} here), floating point may differ"
-    assert expected in capsys.readouterr().out
+    other_cpu = """UPDATE runs SET machine = json_set(machine, '$.simd', json('["X86_V2","X86_V4"]'))"""
+    kernels = f"another CPU's kernels (simd X86_V2+X86_V4 recorded, {'+'.join(here['simd'])} here)"
+    assert _nudge_and_verify(walker_store, runs["random/sine"], other_cpu) == 1
+    assert f"{kernels}, floating point may differ in the last digits: --rtol 1e-09 accepts another CPU's" in capsys.readouterr().out
+    assert _nudge_and_verify(walker_store, runs["random/sine-es"], other_cpu) == 1
+    out = capsys.readouterr().out
+    assert f"{kernels}, sine-es records reproduce only on the kind of CPU they were made on" in out
+    assert "note: every differing fitness" not in out
 
 
 def test_the_sample_takes_each_tasks_best_first_and_depends_on_the_seed(match_store: Path) -> None:
