@@ -170,7 +170,12 @@ class ClaimTable:
                 raise ValueError(f"{plan.describe(planned)} has runs of two parameter settings ({self.labels[planned]}, "
                                  f"{label}): a reference table holds one per method")
             self.labels[planned] = label
-        compared = [run for run in self.result.runs if planned_method(run.method) in PAPER_METHODS + COMPETITORS]
+        self.ranked: list[PlannedMethod] = [
+            m for m in dict.fromkeys(PAPER_METHODS + COMPETITORS) if all(self.has(m, task) for task in self.tasks)
+        ]
+        """The methods the diversity ranks compare: the paper's and the competitors with runs on
+        every task, so that every average is over the same tasks and every rank among the same pool."""
+        compared = [run for run in self.result.runs if planned_method(run.method) in self.ranked]
         self._pooled = analyse_key(key, compared, confidence=confidence, diversity_pooling=POOL_SEEDS) if compared else None
 
     @property
@@ -206,8 +211,8 @@ class ClaimTable:
                                            self.confidence)
 
     def diversity_ranks(self, percent: float) -> dict[PlannedMethod, list[float]]:
-        """Per compared method, its diversity rank (1 = most diverse) on each task it ran, in the
-        paper's pooling: the top ``percent`` % of every compared method's designs pooled."""
+        """Per method of :attr:`ranked`, its diversity rank (1 = most diverse) on each task, in the
+        paper's pooling: the top ``percent`` % of those methods' designs pooled."""
         ranks: dict[PlannedMethod, list[float]] = {}
         if self._pooled is None:
             return ranks
@@ -324,10 +329,12 @@ def _diversity_most_stable(table: ClaimTable) -> list[Finding]:
         level = [m for m in order if m != MORPHVAE_B and average[m] == average[MORPHVAE_B]]
         verdict = (Verdict.UNDECIDED if missing or thin else Verdict.CONTRADICTED if ahead
                    else Verdict.NOT_SHOWN if level else Verdict.HOLDS)
-        evidence = (f"average rank over {len(table.tasks)} tasks of {len(average)} methods (spread: standard deviation "
-                    f"of the ranks): {shown}; the paper: morphvae-b {PAPER_DIVERSITY_RANKS[percent]:.2f} of 7.")
+        evidence = (f"average rank over {len(table.tasks)} tasks of the {len(average)} methods with runs on every task "
+                    f"(spread: standard deviation of the ranks): {shown}; the paper: morphvae-b "
+                    f"{PAPER_DIVERSITY_RANKS[percent]:.2f} of 7.")
         if missing:
-            evidence += f" Not yet in the table: {', '.join(missing)}; the ranks move as they come in."
+            evidence += (f" Not ranked, without runs on every task yet: {', '.join(missing)}; the ranks move as they "
+                         "come in.")
         if thin:
             evidence += f" On fewer than {MIN_RUNS_FOR_INTERVALS} seeds: {', '.join(thin)}."
         findings.append(Finding(f"diversity top {percent:g} %", verdict, evidence))
@@ -352,8 +359,9 @@ PAPER_CLAIMS: tuple[Claim, ...] = (
           "claim 1", _beats_competitors(MORPHVAE_B, FIRST_FOUR)),
     Claim(4, "MorphVAE-B keeps the most stable diversity: the best average rank over the six tasks (2.17 of 7 "
           "methods for the top 10 %, 1.83 for the top 5 %)", "section 4.5, Diversity",
-          "the diversity of each method's designs among the top k % of every compared method's designs pooled, "
-          "ranked per task, averaged over the tasks: morphvae-b's average rank the best, for k = 10 and 5",
+          "the diversity of each method's designs among the top k % of the designs of every method with runs on "
+          "every task, pooled, ranked per task, averaged over the tasks: morphvae-b's average rank the best, for "
+          "k = 10 and 5",
           _diversity_most_stable),
     Claim(5, "MorphVAE-H's fitness distributions lie higher than the baselines' in all tasks",
           "section 4.5, Fitness distribution", "per task, P(a design of morphvae-h > a design of Y) over every "

@@ -119,6 +119,25 @@ def test_morphvae_b_alone_diverse_among_the_pooled_top_holds_the_diversity_claim
     assert "of the ranks): morphvae-b 1.00 (spread 0.00), " in diversity.findings[0].evidence
 
 
+def test_a_method_without_runs_on_every_task_is_named_and_left_out_of_the_diversity_ranks(tmp_path: Path) -> None:
+    store = tmp_path / "partial-diversity.sqlite"
+    flat = (0, 0, 0, 0)
+    write_method(store, MORPHVAE_B, 1.0, spread=0.0, designs=["2" * 25, "3" * 25, "1" * 25, "4" * 25], steps=flat)
+    partial, *complete = COMPETITORS
+    write_method(store, partial, 1.0, spread=0.0, designs=["4" * 25, "1" * 25, "3" * 25, "2" * 25], steps=flat,
+                 tasks=REFERENCE_PLAN.tasks[:2])
+    for method in (MORPHVAE_H, *complete):
+        write_method(store, method, 1.0, spread=0.0, designs=NEARLY_ONE_DESIGN, steps=flat)
+    diversity = checks(store)[4]
+    name = REFERENCE_PLAN.describe(partial)
+    evidence = diversity.findings[0].evidence
+    assert diversity.verdict == Verdict.UNDECIDED
+    assert f"of the {len(complete) + 2} methods with runs on every task" in evidence
+    assert "of the ranks): morphvae-b 1.00 (spread 0.00), " in evidence
+    ranks = evidence[evidence.index("of the ranks): "):evidence.index("; the paper:")]
+    assert f"{name} " not in ranks and f"Not ranked, without runs on every task yet: {name};" in evidence
+
+
 def test_bench_reference_claims_checks_a_store_being_computed_and_says_it_is_partial(
         tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
     store = tmp_path / "reference.sqlite"
