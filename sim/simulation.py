@@ -141,6 +141,7 @@ class Simulation:
                 self._spring_limits.tolist(),
             )
         )
+        self._pristine = False
         self.reset()
 
     # ------------------------------------------------------------------ construction
@@ -241,11 +242,19 @@ class Simulation:
         self._points = points
         self._springs = springs
         self._stepper = make_stepper(space, points, [springs[i] for i in self._driven.tolist()], self._bounds)
+        self._pristine = True
+        """Nothing has stepped or been handed the space since this build: it is a fresh build."""
 
     # ------------------------------------------------------------------ stepping
     def reset(self) -> None:
-        """Return to the initial state of the world (bit-identical to a fresh build)."""
-        self._build_space()
+        """Return to the initial state of the world (bit-identical to a fresh build).
+
+        A simulation still as built (no step, its :attr:`space` never handed out) is kept as it
+        is: an environment resets right after building its simulation, and building the world is
+        a sixth of a `sine` evaluation.
+        """
+        if not self._pristine:
+            self._build_space()
         self._steps = 0
         self._instability: Instability | None = None
         self._after_read(self._stepper.read())
@@ -266,6 +275,7 @@ class Simulation:
         Raises:
             ValueError: wrong length, non-numeric or NaN commands.
         """
+        self._pristine = False
         set_lengths = actions is not None
         if set_lengths:
             self._set_targets(actions)
@@ -483,4 +493,5 @@ class Simulation:
     @property
     def space(self) -> pymunk.Space:
         """The underlying pymunk space (read-only use: for measurements and debugging)."""
+        self._pristine = False
         return self._space

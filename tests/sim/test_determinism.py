@@ -68,3 +68,27 @@ def test_a_fresh_simulation_matches_a_reset_one() -> None:
         used.step(np.full(used.action_size, 0.7))
         fresh.step(np.full(fresh.action_size, 0.7))
     assert hashlib.sha256(used.positions().tobytes()).digest() == hashlib.sha256(fresh.positions().tobytes()).digest()
+
+
+def _trajectory(sim: Simulation, steps: int = 80) -> bytes:
+    digest = hashlib.sha256()
+    for _ in range(steps):
+        sim.step(np.full(sim.action_size, 1.4))
+        digest.update(sim.state().tobytes())
+    return digest.digest()
+
+
+def test_a_reset_before_any_step_plays_as_a_fresh_simulation() -> None:
+    reset_at_once = Simulation(stairs_world(BIPED))
+    reset_at_once.reset()
+    reset_at_once.reset()
+    assert _trajectory(reset_at_once) == _trajectory(Simulation(stairs_world(BIPED)))
+
+
+def test_a_reset_after_the_space_was_handed_out_undoes_what_was_done_to_it() -> None:
+    moved = Simulation(stairs_world(BIPED))
+    for body in moved.space.bodies:
+        body.position = (body.position.x + 0.5, body.position.y + 0.5)
+    moved.reset()
+    assert np.array_equal(moved.state(), Simulation(stairs_world(BIPED)).state())
+    assert _trajectory(moved) == _trajectory(Simulation(stairs_world(BIPED)))
