@@ -18,7 +18,8 @@ record can be checked by doing it again. For every run of every store this modul
 3. **the optimizer** (:func:`optimizer_problems`), where it is installed and the run ended: its
    ask/tell loop is replayed against the records by the harness's own resume
    (:func:`morphbench.harness.replay`) with an executor that refuses to evaluate anything, so
-   it must propose the recorded designs, in the recorded generations and order, and nothing else;
+   it must propose the recorded designs, in the recorded generations and order, and nothing else
+   (one run per local process, ``--workers`` of them, since a replay redoes the optimizer's work);
 4. **the records** (:func:`verify_stores`): a seeded sample of each run's simulated records
    (every task's best record first, then others drawn with ``--seed``; ``--all`` takes every
    one) is evaluated again through the executors of ``bench run``, and the fitness compared
@@ -39,13 +40,16 @@ the runs named. See docs/verify.md and docs/reference.md.
 from __future__ import annotations
 
 import argparse
+import concurrent.futures
 import hashlib
 import io
 import itertools
 import json
 import math
+import multiprocessing
+import os
 import sys
-from collections.abc import Collection, Mapping, Sequence
+from collections.abc import Collection, Iterator, Mapping, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -558,6 +562,30 @@ def _artifacts(store: RunStore, run_id: str, record: EvaluationRecord) -> dict[s
     return {name: store.artifact(run_id, record.task, record.design, name) or b"" for name in names}
 
 
+def replay_run(path: str, run_id: str) -> tuple[list[str], list[str]]:
+    """:func:`optimizer_problems` of one run of the store at ``path``, opened here: what a
+    replay process runs (module-level, so that a spawned process can import it)."""
+    with ReplayStore(path) as store:
+        run = store.run(run_id)
+        if run is None:
+            raise StoreError(f"{path}: run {run_id} vanished while it was verified")
+        return optimizer_problems(store, run, store.evaluations(run_id))
+
+
+def _replays(targets: Sequence[tuple[Path, str]], workers: int) -> Iterator[tuple[int, tuple[list[str], list[str]]]]:
+    """(position in ``targets``, :func:`replay_run` of it) for every (store, run id), in this
+    process when ``workers`` is 1, else in that many spawned processes, as each ends."""
+    if workers <= 1 or len(targets) <= 1:
+        for position, (path, run_id) in enumerate(targets):
+            yield position, replay_run(str(path), run_id)
+        return
+    context = multiprocessing.get_context("spawn")
+    with concurrent.futures.ProcessPoolExecutor(min(workers, len(targets)), mp_context=context) as pool:
+        futures = {pool.submit(replay_run, str(path), run_id): position for position, (path, run_id) in enumerate(targets)}
+        for future in concurrent.futures.as_completed(futures):
+            yield futures[future], future.result()
+
+
 def verify_stores(
     paths: Sequence[Path],
     executor: Executor,
@@ -566,6 +594,7 @@ def verify_stores(
     seed: int = DEFAULT_SEED,
     replay_optimizers: bool = True,
     run_ids: Collection[str] | None = None,
+    replay_workers: int = 1,
 ) -> list[RunVerification]:
     """Check every run of every store (see the module docstring).
 
@@ -577,6 +606,9 @@ def verify_stores(
         seed: seed of the sample.
         replay_optimizers: replay each run's optimizer against its records.
         run_ids: check only these runs (``None``: every run).
+        replay_workers: processes the optimizers are replayed in, one run each at a time (1: in
+            this process). A replay redoes the optimizer's own work (a VAE's training, a GP's
+            fits, surrogate rollouts), which for some optimizers outweighs the re-simulation.
 
     Raises:
         StoreError: a store cannot be read.
@@ -584,6 +616,8 @@ def verify_stores(
     verifications: list[RunVerification] = []
     pending: list[_Pending] = []
     jobs: list[EvaluationJob] = []
+    replays: list[tuple[Path, str]] = []
+    replayed: list[RunVerification] = []
     for path in paths:
         with ReplayStore(path) as store:
             for run in store.runs():
@@ -594,9 +628,8 @@ def verify_stores(
                 verification.problems += rule_problems(run, records)
                 verification.problems += provenance_problems(run)
                 if replay_optimizers:
-                    problems, notes = optimizer_problems(store, run, records)
-                    verification.problems += problems
-                    verification.notes += notes
+                    replays.append((Path(path), run.run_id))
+                    replayed.append(verification)
                 settings = _job_settings(run)
                 for record in sample_records(run.run_id, records, sample, seed):
                     check = RecordCheck(record.task, record.design, record.fitness)
@@ -606,6 +639,9 @@ def verify_stores(
                         pending.append(_Pending(verification, check, record.info, _artifacts(store, run.run_id, record)))
                         jobs.append(evaluation_job(run.spec, record.task, record.design, *settings))
                 verifications.append(verification)
+    for position, (problems, notes) in _replays(replays, replay_workers):
+        replayed[position].problems += problems
+        replayed[position].notes += notes
     for position, outcome in executor.run(jobs) if jobs else ():
         _compare(pending[position], outcome, rtol)
     return verifications
@@ -635,7 +671,7 @@ def verification_statuses(paths: Sequence[Path], sample: int, workers: int | Non
     if sample < 0:
         raise ValueError(f"--verify must be >= 0, got {sample}")
     with make_executor("process", workers) as executor:
-        return statuses(verify_stores(paths, executor, sample))
+        return statuses(verify_stores(paths, executor, sample, replay_workers=executor.workers))
 
 
 def describe_statuses(verification: Mapping[str, VerificationStatus]) -> str:
@@ -719,7 +755,9 @@ def register_command(subparsers: Any) -> None:
                         help="relative tolerance of the fitness comparison (default 0: bit-identical; "
                              "for stores made on other CPUs, see docs/verify.md)")
     verify.add_argument("--seed", type=int, default=DEFAULT_SEED, metavar="S", help=f"seed of the sample (default {DEFAULT_SEED})")
-    verify.add_argument("--workers", type=int, default=None, metavar="N", help="worker processes (default: all cores)")
+    verify.add_argument("--workers", type=int, default=None, metavar="N",
+                        help="worker processes for the re-simulation, and local processes for the optimizers' replays "
+                             "(default: all cores)")
     verify.add_argument("--executor", default="process", metavar="process|inline|ray[:ADDRESS]")
     verify.add_argument("--no-replay", action="store_true", help="do not replay the optimizers against the records")
     verify.set_defaults(func=verify_command)
@@ -747,7 +785,8 @@ def verify_command(args: argparse.Namespace) -> int:
     try:
         with executor:
             verifications = verify_stores(
-                paths, executor, None if args.all else args.sample, args.rtol, args.seed, not args.no_replay, args.run
+                paths, executor, None if args.all else args.sample, args.rtol, args.seed, not args.no_replay, args.run,
+                replay_workers=_replay_workers(args.executor, args.workers),
             )
     except StoreError as error:
         return _usage(str(error))
@@ -758,6 +797,14 @@ def verify_command(args: argparse.Namespace) -> int:
     for line in format_report(verifications):
         print(line)
     return EXIT_OK if all(v.status == VerificationStatus.VERIFIED for v in verifications) else EXIT_FAILED
+
+
+def _replay_workers(executor: str, workers: int | None) -> int:
+    """Processes for the optimizers' replays: none apart for ``inline``, else ``--workers`` or
+    every core of this machine (replays run here, whatever the executor of the records)."""
+    if executor == "inline":
+        return 1
+    return workers or os.cpu_count() or 1
 
 
 def _usage(message: str) -> int:

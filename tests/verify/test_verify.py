@@ -63,6 +63,21 @@ def test_a_changed_fitness_makes_a_fitness_driven_optimizer_diverge(match_store:
     assert any("replay diverged" in problem or "charged" in problem for problem in ga.problems), ga.problems
 
 
+def test_replays_in_two_processes_find_what_replays_in_this_one_find(match_store: Path, walker_store: Path) -> None:
+    ga = run_ids(match_store)["ga/none"]
+    sql(match_store, f"UPDATE evaluations SET fitness = 1.0 WHERE run_id = '{ga}' AND idx = 0")
+    stores = [match_store, walker_store]
+
+    def findings(replay_workers: int) -> list[tuple[str, list[str], list[str], VerificationStatus]]:
+        verifications = verify_stores(stores, InlineExecutor(), sample=1, replay_workers=replay_workers)
+        return [(v.run.run_id, v.problems, v.notes, v.status) for v in verifications]
+
+    apart = findings(replay_workers=2)
+    assert apart == findings(replay_workers=1)
+    assert [status for run_id, *_, status in apart if run_id == ga] == [VerificationStatus.FAILED]
+    assert sum(status == VerificationStatus.VERIFIED for *_, status in apart) == len(apart) - 1
+
+
 def test_a_changed_design_is_named(match_store: Path, capsys) -> None:
     run_id = run_ids(match_store)["random/none"]
     _, design, fitness = _record(match_store, run_id, 2)
