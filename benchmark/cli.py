@@ -44,7 +44,7 @@ from morphbench.verify import register_command as register_verify_command
 from morphbench.harness import DEFAULT_PROTOCOL, STALL_LIMIT, PlanError, Skipped, execute, plan_runs
 from morphbench.params import ParameterError, parse_assignments, parse_spec
 from morphbench.registry import REGISTRIES
-from morphbench.store import RunStatus, RunStore, StoreError
+from morphbench.store import RunSpec, RunStatus, RunStore, StoreError
 
 DEFAULT_STORE = Path("results") / "morphbench.sqlite"
 EXIT_OK, EXIT_FAILED_RUNS, EXIT_USAGE, EXIT_INTERRUPTED, EXIT_TERMINATED = 0, 1, 2, 130, 143
@@ -183,6 +183,13 @@ def _run(args: argparse.Namespace) -> int:
     )
 
 
+def _ended_runs(store: RunStore, specs: Sequence[RunSpec]) -> int:
+    """How many of ``specs`` the store holds as ended (finished or stalled): what a resumed
+    command will only report."""
+    status = {run.run_id: run.status for run in store.runs()}
+    return sum(1 for spec in specs if spec.run_id in status and status[spec.run_id].is_complete())
+
+
 def execute_specs(
     specs: Sequence[Any],
     console: Console,
@@ -228,7 +235,9 @@ def execute_specs(
         store.close()
         _error(console, f"{command}: {error}")
         return EXIT_USAGE
-    console.print(f"morphbench {__version__}: {len(specs)} run(s) into {store_path} on {executor.workers} worker(s)", markup=False, highlight=False)
+    ended = _ended_runs(store, specs)
+    console.print(f"morphbench {__version__}: {len(specs)} run(s) into {store_path} on {executor.workers} worker(s)"
+                  + (f"; {ended} of them already ended" if ended else ""), markup=False, highlight=False)
     reporter = RichReporter(console) if console.is_terminal else LogReporter(sys.stderr)
     in_main_thread = threading.current_thread() is threading.main_thread()  # signal handlers live there only
     terminate = signal.signal(signal.SIGTERM, _raise_terminated) if in_main_thread else None

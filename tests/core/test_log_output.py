@@ -36,6 +36,7 @@ def test_a_piped_bench_run_is_never_cut_and_says_resumed_and_skipped(tmp_path: P
     table = [line for line in first.stdout.splitlines() if "Match-v0" in line]
     assert len(table) == 1 and "finished" in table[0] and "20/20" in table[0]
     second = subprocess.run([*base, "--budget", "20"], capture_output=True, text=True, timeout=300)
+    assert second.stderr.splitlines()[0] == f"{header}; 2 of them already ended"
     assert "random on Match-v0 seed 0: already finished, skipped (20 of 20, best " in second.stderr
     assert "random on Trap-v0 seed 0: already finished, skipped" in second.stderr
 
