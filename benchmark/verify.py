@@ -239,7 +239,7 @@ class ReplayStore(RunStore):
 
     A replayed optimizer's diagnostics are dropped (the run recorded them already); a new
     evaluation, which the harness records at once for an invalid design, means the replay
-    diverged.
+    diverged, and so does a generation whose surrogate rollouts differ from the recorded ones.
 
     Args:
         path: the store file.
@@ -247,6 +247,7 @@ class ReplayStore(RunStore):
 
     def __init__(self, path: str | Path) -> None:
         super().__init__(path, readonly=True)
+        self._rollouts: dict[str, dict[int, tuple[int, int]]] = {}
 
     def add_evaluation(self, record: EvaluationRecord, artifacts: Mapping[str, bytes] | None = None) -> None:
         """Refuse: the record is not in the store.
@@ -258,6 +259,21 @@ class ReplayStore(RunStore):
 
     def add_diagnostics(self, run_id: str, generation: int, task: str | None, data: Mapping[str, Any]) -> None:
         """Ignore what the replayed optimizer reports."""
+
+    def record_surrogate_rollouts(self, run_id: str, generation: int, rollouts: int, steps: int) -> None:
+        """Compare what the replayed generation spent on surrogate rollouts with the record.
+
+        Raises:
+            RunFailed: the replay ran other rollouts than the run did in that generation.
+        """
+        if run_id not in self._rollouts:
+            self._rollouts[run_id] = {g: (r, n) for g, r, n in self.surrogate_rollouts(run_id)}
+        recorded = self._rollouts[run_id].get(generation, (0, 0))
+        if recorded != (int(rollouts), int(steps)):
+            raise RunFailed(
+                f"replay diverged: generation {generation} ran {rollouts} surrogate rollouts of {steps} steps, "
+                f"the run recorded {recorded[0]} of {recorded[1]}"
+            )
 
 
 def _replay_stall_limit(run: RunRecord, records: Sequence[EvaluationRecord]) -> int:

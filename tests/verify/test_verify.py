@@ -78,6 +78,26 @@ def test_replays_in_two_processes_find_what_replays_in_this_one_find(match_store
     assert sum(status == VerificationStatus.VERIFIED for *_, status in apart) == len(apart) - 1
 
 
+AIEA_SMALL = {"aiea.population": 4, "aiea.offspring": 4, "aiea.local": 2, "aiea.min_evaluated": 2}
+"""An AIEA that screens its children with a few surrogate rollouts per generation."""
+
+
+def test_an_optimizer_with_surrogate_rollouts_replays_them_as_recorded_and_a_changed_count_diverges(
+        tmp_path: Path) -> None:
+    store = make_store(tmp_path / "aiea.sqlite", ["aiea"], ["Walker-v0"], 12, optimizer_params=AIEA_SMALL)
+    [verification] = verify_stores([store], InlineExecutor(), sample=0)
+    assert verification.status == VerificationStatus.VERIFIED, verification.problems
+    with RunStore(store, readonly=True) as opened:
+        [run] = opened.runs()
+        generation, rollouts, steps = opened.surrogate_rollouts(run.run_id)[0]
+    assert rollouts > 0
+    sql(store, f"UPDATE surrogate_rollouts SET steps = {steps + 1} WHERE run_id = '{run.run_id}' AND generation = {generation}")
+    [verification] = verify_stores([store], InlineExecutor(), sample=0)
+    assert verification.status == VerificationStatus.FAILED
+    assert any(f"replay diverged: generation {generation} ran {rollouts} surrogate rollouts of {steps} steps, "
+               f"the run recorded {rollouts} of {steps + 1}" in problem for problem in verification.problems)
+
+
 def test_a_changed_design_is_named(match_store: Path, capsys) -> None:
     run_id = run_ids(match_store)["random/none"]
     _, design, fitness = _record(match_store, run_id, 2)
