@@ -35,12 +35,13 @@ KEEP_ACTIONS = "keep_actions"
 
 
 def encode_actions(actions: np.ndarray) -> bytes:
-    """The ``.npz`` bytes of an action sequence ``(steps, n_actuators)`` (stored as float32)."""
+    """The ``.npz`` bytes of an action sequence ``(steps, n_actuators)`` (stored as float32),
+    compressed: an open-loop gait repeats with its period, and AIEA keeps one per evaluation."""
     array = np.asarray(actions, dtype=np.float32)
     if array.ndim != 2:
         raise ValueError(f"actions must be a 2-D array (steps, n_actuators), got shape {array.shape}")
     buffer = io.BytesIO()
-    np.savez(buffer, **{ACTIONS_KEY: array})
+    np.savez_compressed(buffer, **{ACTIONS_KEY: array})
     return buffer.getvalue()
 
 

@@ -36,6 +36,7 @@ store from one version to the next in one transaction, keeping every record.
 from __future__ import annotations
 
 import hashlib
+import io
 import json
 import os
 import sqlite3
@@ -45,6 +46,8 @@ from contextlib import contextmanager
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
 from typing import Any
+
+import numpy as np
 
 from morphbench.states import TextEnum
 
@@ -742,6 +745,56 @@ class RunStore:
             "SELECT generation, rollouts, steps FROM surrogate_rollouts WHERE run_id=? ORDER BY generation", (run_id,)
         )
         return [(int(g), int(r), int(n)) for g, r, n in rows]
+
+
+def compact_store(path: str | os.PathLike[str]) -> tuple[int, int]:
+    """Rewrite the store at ``path`` in less space, keeping every record and every array.
+
+    Each ``.npz`` artifact is stored again compressed when that is smaller (its arrays, which
+    is what ``bench verify`` compares and what optimizers read, stay equal; an artifact that is
+    not a readable ``.npz`` is left as it is), then the file is vacuumed. Run it on a store no
+    command is writing to.
+
+    Returns:
+        ``(bytes before, bytes after)`` of the file.
+
+    Raises:
+        StoreError: the file is missing, not a morphbench store of this schema, or in use.
+    """
+    path = Path(path)
+    RunStore(path, readonly=True).close()
+    before = path.stat().st_size
+    db = sqlite3.connect(path, timeout=BUSY_TIMEOUT_S, isolation_level=None)
+    try:
+        keys = db.execute("SELECT rowid, name FROM artifacts").fetchall()
+        db.execute("BEGIN IMMEDIATE")
+        for rowid, name in keys:
+            if not str(name).endswith(".npz"):
+                continue
+            (data,) = db.execute("SELECT data FROM artifacts WHERE rowid=?", (rowid,)).fetchone()
+            smaller = _compressed_npz(bytes(data))
+            if smaller is not None and len(smaller) < len(data):
+                db.execute("UPDATE artifacts SET data=? WHERE rowid=?", (smaller, rowid))
+        db.execute("COMMIT")
+        db.execute("PRAGMA journal_mode=DELETE")
+        db.execute("VACUUM")
+    except sqlite3.OperationalError as error:
+        raise StoreError(f"{path}: cannot be compacted ({error}); stop the commands using it") from error
+    finally:
+        db.close()
+    return before, path.stat().st_size
+
+
+def _compressed_npz(data: bytes) -> bytes | None:
+    """The arrays of the ``.npz`` ``data`` saved compressed, or ``None`` when it is not one."""
+    try:
+        with np.load(io.BytesIO(data), allow_pickle=False) as archive:
+            arrays = {name: archive[name] for name in archive.files}
+    except (OSError, ValueError, EOFError):
+        return None
+    buffer = io.BytesIO()
+    np.savez_compressed(buffer, **arrays)
+    return buffer.getvalue()
 
 
 def upgrade_store(path: str | os.PathLike[str]) -> tuple[int, int]:
