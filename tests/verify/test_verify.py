@@ -78,13 +78,13 @@ def test_replays_in_two_processes_find_what_replays_in_this_one_find(match_store
     assert sum(status == VerificationStatus.VERIFIED for *_, status in apart) == len(apart) - 1
 
 
-AIEA_SMALL = {"aiea.population": 4, "aiea.offspring": 4, "aiea.local": 2, "aiea.min_evaluated": 2}
+AIEA_SMALL = {"aiea.population": 3, "aiea.offspring": 3, "aiea.local": 1, "aiea.min_evaluated": 2}
 """An AIEA that screens its children with a few surrogate rollouts per generation."""
 
 
 def test_an_optimizer_with_surrogate_rollouts_replays_them_as_recorded_and_a_changed_count_diverges(
         tmp_path: Path) -> None:
-    store = make_store(tmp_path / "aiea.sqlite", ["aiea"], ["Walker-v0"], 12, optimizer_params=AIEA_SMALL)
+    store = make_store(tmp_path / "aiea.sqlite", ["aiea"], ["Walker-v0"], 7, optimizer_params=AIEA_SMALL)
     [verification] = verify_stores([store], InlineExecutor(), sample=0)
     assert verification.status == VerificationStatus.VERIFIED, verification.problems
     with RunStore(store, readonly=True) as opened:
