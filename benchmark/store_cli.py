@@ -13,6 +13,7 @@ uncompressed before morphbench 0.2, shrink a hundredfold.
 from __future__ import annotations
 
 import argparse
+from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
@@ -21,33 +22,36 @@ from morphbench.store import SCHEMA_VERSION, StoreError, compact_store, upgrade_
 EXIT_OK, EXIT_ERROR = 0, 2
 
 
-def _upgrade(args: argparse.Namespace) -> int:
+def _each_store(command: str, paths: list[Path], action: Callable[[Path], str]) -> int:
+    """Do ``action`` on every store, printing what it returns or the one-line error; exit 2 if any failed."""
     status = EXIT_OK
-    for path in args.path:
+    for path in paths:
         try:
-            before, after = upgrade_store(path)
+            print(action(path))
         except StoreError as error:
-            print(f"bench store upgrade: {error}")
+            print(f"bench store {command}: {error}")
             status = EXIT_ERROR
-            continue
-        if before == after:
-            print(f"{path}: already at schema version {after}")
-        else:
-            print(f"{path}: upgraded from schema version {before} to {after}")
     return status
+
+
+def _upgraded(path: Path) -> str:
+    before, after = upgrade_store(path)
+    if before == after:
+        return f"{path}: already at schema version {after}"
+    return f"{path}: upgraded from schema version {before} to {after}"
+
+
+def _compacted(path: Path) -> str:
+    before, after = compact_store(path)
+    return f"{path}: {before / 1e6:.1f} MB -> {after / 1e6:.1f} MB, every record kept"
+
+
+def _upgrade(args: argparse.Namespace) -> int:
+    return _each_store("upgrade", args.path, _upgraded)
 
 
 def _compact(args: argparse.Namespace) -> int:
-    status = EXIT_OK
-    for path in args.path:
-        try:
-            before, after = compact_store(path)
-        except StoreError as error:
-            print(f"bench store compact: {error}")
-            status = EXIT_ERROR
-            continue
-        print(f"{path}: {before / 1e6:.1f} MB -> {after / 1e6:.1f} MB, every record kept")
-    return status
+    return _each_store("compact", args.path, _compacted)
 
 
 def register_commands(commands: Any) -> None:
