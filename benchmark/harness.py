@@ -375,6 +375,7 @@ def floating_point_kernels() -> dict[str, list[str]]:
     return {"simd": [*extensions["baseline"], *extensions["found"]], "blas": blas}
 
 
+@functools.lru_cache(maxsize=1)
 def machine() -> dict[str, Any]:
     """The machine a run started on: host, platform, Python, cores, the kernels of its
     floating-point arithmetic (:func:`floating_point_kernels`) and key package versions."""
