@@ -313,7 +313,7 @@ def _multitask_helps(table: ClaimTable) -> list[Finding]:
 
 def _diversity_most_stable(table: ClaimTable) -> list[Finding]:
     compared = list(dict.fromkeys(PAPER_METHODS + COMPETITORS))
-    missing = [table.name(m) for m in compared if not all(table.has(m, t) for t in table.tasks)]
+    missing = [table.name(m) for m in compared if m not in table.ranked]
     thin = [table.name(m) for m in compared if table.name(m) not in missing
             and min(table.seeds(m, t) for t in table.tasks) < MIN_RUNS_FOR_INTERVALS]
     findings = []
