@@ -20,11 +20,9 @@ from __future__ import annotations
 import argparse
 import os
 import shlex
-import signal
 import sqlite3
 import sys
 import tempfile
-import threading
 from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
@@ -44,10 +42,11 @@ from morphbench.verify import register_command as register_verify_command
 from morphbench.harness import DEFAULT_PROTOCOL, STALL_LIMIT, PlanError, Skipped, execute, plan_runs
 from morphbench.params import ParameterError, parse_assignments, parse_spec
 from morphbench.registry import REGISTRIES
+from morphbench.stopping import EXIT_INTERRUPTED, exit_status, ignore_further_stops, stopped_how, stops_raise
 from morphbench.store import RunSpec, RunStatus, RunStore, StoreError
 
 DEFAULT_STORE = Path("results") / "morphbench.sqlite"
-EXIT_OK, EXIT_FAILED_RUNS, EXIT_USAGE, EXIT_INTERRUPTED, EXIT_TERMINATED = 0, 1, 2, 130, 143
+EXIT_OK, EXIT_FAILED_RUNS, EXIT_USAGE = 0, 1, 2
 LOG_WIDTH = 10_000
 """Line width of output that is not a terminal (logs, CI): wide enough that nothing is cut."""
 
@@ -117,15 +116,6 @@ def _capped_workers(console: Console, executor: str, workers: int | None) -> int
         )
         return limit
     return workers
-
-
-class Terminated(KeyboardInterrupt):
-    """SIGTERM arrived during `bench run`: stopped like Ctrl-C, so every open run's records are
-    kept and its lease released."""
-
-
-def _raise_terminated(signum: int, frame: object) -> None:
-    raise Terminated
 
 
 def _resume_command(args: argparse.Namespace) -> str:
@@ -239,30 +229,22 @@ def execute_specs(
     console.print(f"morphbench {__version__}: {len(specs)} run(s) into {store_path} on {executor.workers} worker(s)"
                   + (f"; {ended} of them already ended" if ended else ""), markup=False, highlight=False)
     reporter = RichReporter(console) if console.is_terminal else LogReporter(sys.stderr)
-    in_main_thread = threading.current_thread() is threading.main_thread()  # signal handlers live there only
-    terminate = signal.signal(signal.SIGTERM, _raise_terminated) if in_main_thread else None
     try:
-        with store, executor, reporter:
+        with stops_raise(), store, executor, reporter:
             summaries = execute(
                 specs, store, executor, reporter, stall_limit=stall_limit, retry_failed=retry_failed,
                 concurrent_runs=concurrent_runs,
             )
-    except KeyboardInterrupt as stop:
-        if in_main_thread:  # a second Ctrl-C or SIGTERM must not cut the message short
-            signal.signal(signal.SIGINT, signal.SIG_IGN)
-            signal.signal(signal.SIGTERM, signal.SIG_IGN)
+    except KeyboardInterrupt as stop:  # Ctrl-C, or SIGTERM (Terminated): every open run's lease is released
+        ignore_further_stops()
         with RunStore(store_path, readonly=True) as kept:
             evaluations = sum(len(kept.evaluations(spec.run_id)) for spec in specs)
-        how = "terminated (SIGTERM)" if isinstance(stop, Terminated) else "interrupted"
-        _error(console, f"{command}: {how}; {evaluations} evaluation(s) of these runs are kept in {store_path}; "
-                        f"resume with: {resume_command}")
-        return EXIT_TERMINATED if isinstance(stop, Terminated) else EXIT_INTERRUPTED
+        _error(console, f"{command}: {stopped_how(stop)}; {evaluations} evaluation(s) of these runs are kept in "
+                        f"{store_path}; resume with: {resume_command}")
+        return exit_status(stop)
     except ExecutorError as error:
         _error(console, f"{command}: {error}; the runs' records are kept, rerun the same command to resume")
         return EXIT_FAILED_RUNS
-    finally:
-        if in_main_thread:
-            signal.signal(signal.SIGTERM, terminate)
     _console(stderr=False).print(summary_table(summaries))
     console.print(utilisation_line(summaries.utilisation), markup=False, highlight=False)
     _report_failures(console, summaries, verbose)

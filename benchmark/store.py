@@ -213,6 +213,20 @@ EXPECTED_COLUMNS: dict[str, tuple[str, ...]] = {
 }
 _EVALUATION_COLUMNS = ", ".join(EXPECTED_COLUMNS["evaluations"])
 """The ``evaluations`` columns in the order :class:`EvaluationRecord` holds them."""
+LEASE_COLUMNS = ("updated_at", "owner", "heartbeat")
+"""The ``runs`` columns of the lease, which a running process rewrites without recording anything."""
+
+
+def _digest_bytes(value: Any) -> bytes:
+    """A stored value as bytes that tell its type and its exact value (floats to the bit)."""
+    if value is None:
+        return b"N;"
+    if isinstance(value, float):
+        return b"F" + value.hex().encode() + b";"
+    if isinstance(value, int):
+        return b"I" + str(value).encode() + b";"
+    data = value.encode() if isinstance(value, str) else bytes(value)
+    return (b"S" if isinstance(value, str) else b"B") + str(len(data)).encode() + b":" + data
 
 
 class StoreError(RuntimeError):
@@ -582,6 +596,22 @@ class RunStore:
         """Give up the lease of an unfinished run (it stays ``running`` and can be resumed)."""
         with self._write():
             self._db.execute("UPDATE runs SET owner=NULL, heartbeat=NULL WHERE run_id=? AND owner=?", (run_id, owner))
+
+    def run_digest(self, run_id: str) -> str:
+        """SHA-256 (hex) of everything recorded for the run: its row (without the lease columns
+        :data:`LEASE_COLUMNS`, which change while nothing is recorded) and its rows in every other
+        table, artifacts byte for byte. Two stores hold the same run exactly when the digests are
+        equal; a record added, changed or compacted changes it."""
+        digest = hashlib.sha256()
+        for table, columns in EXPECTED_COLUMNS.items():
+            if "run_id" not in columns:
+                continue
+            kept = ", ".join(c for c in columns if c not in LEASE_COLUMNS)
+            digest.update(f"\0table {table}\0".encode())
+            for row in self._db.execute(f"SELECT {kept} FROM {table} WHERE run_id=? ORDER BY {kept}", (run_id,)):
+                for value in row:
+                    digest.update(_digest_bytes(value))
+        return digest.hexdigest()
 
     def remove_runs(self, run_ids: Iterable[str]) -> None:
         """Delete the runs and everything recorded for them, in one transaction.

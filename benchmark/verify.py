@@ -2,7 +2,7 @@
 
     bench verify --store PATH [PATH ...] | --reference  [--sample N | --all] [--run ID [ID ...]]
                  [--rtol R] [--seed S] [--workers N] [--executor process | inline | ray[:ADDRESS]]
-                 [--no-replay]
+                 [--no-replay] [--ledger PATH]
 
 Every evaluation is a pure function of (run seed, task, design) and the run's protocol, so a
 record can be checked by doing it again. For every run of every store this module checks
@@ -32,7 +32,9 @@ recorded provenance and this installation: task or simulator versions, package v
 source revision, the platform; with none of these it is a real mismatch. A run is ``verified``
 when nothing failed and every sampled record reproduced, ``failed`` when a record differs or a
 check found a problem, ``unverified`` when records could not be checked (task or protocol not
-installed). The exit status is 0 only when every run is verified. ``--reference`` verifies the
+installed). The exit status is 0 only when every run is verified. ``--ledger PATH`` keeps each
+run's verdict as it becomes final (:mod:`morphbench.ledger`), so that a rerun resumes a long
+verification. ``--reference`` verifies the
 reference shipped with morphbench (:mod:`morphbench.reference`) like any store, ``--run`` only
 the runs named. See docs/verify.md and docs/reference.md.
 """
@@ -40,7 +42,6 @@ the runs named. See docs/verify.md and docs/reference.md.
 from __future__ import annotations
 
 import argparse
-import concurrent.futures
 import hashlib
 import io
 import itertools
@@ -48,8 +49,9 @@ import json
 import math
 import multiprocessing
 import os
+import shlex
 import sys
-from collections.abc import Collection, Iterator, Mapping, Sequence
+from collections.abc import Callable, Collection, Iterator, Mapping, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -69,12 +71,14 @@ from morphbench.harness import (
     provenance,
     replay,
 )
+from morphbench.ledger import LedgerError, VerificationLedger
 from morphbench.params import ParameterError
 from morphbench.protocols.base import Protocol
 from morphbench.reference import reference_store
 from morphbench.registry import OPTIMIZERS, PROTOCOLS, TASKS, RegistryError
 from morphbench.sim import SIM_VERSION
 from morphbench.states import VerificationStatus
+from morphbench.stopping import exit_status, ignore_further_stops, stopped_how, stops_raise
 from morphbench.store import EvaluationRecord, RunRecord, RunStatus, RunStore, StoreError, canonical_json
 from morphbench.tasks.spec import TaskSpec
 
@@ -360,6 +364,7 @@ class RunVerification:
         checks: the re-evaluated records.
         problems: what the rules, provenance and optimizer checks found.
         notes: what was not checked and why.
+        from_ledger: the findings were read from a ledger (``--ledger``), not checked again.
     """
 
     store: Path
@@ -367,6 +372,40 @@ class RunVerification:
     checks: list[RecordCheck] = field(default_factory=list)
     problems: list[str] = field(default_factory=list)
     notes: list[str] = field(default_factory=list)
+    from_ledger: bool = False
+
+    def verdict(self) -> dict[str, Any]:
+        """The findings as JSON data, what a ledger keeps (:mod:`morphbench.ledger`); fitness
+        values as :meth:`float.hex`, exact and whatever they are."""
+        return {
+            "checks": [
+                {"task": c.task, "design": c.design, "recorded": c.recorded.hex(),
+                 "replayed": None if c.replayed is None else c.replayed.hex(),
+                 "reproduced": c.reproduced, "reason": c.reason, "seconds": c.seconds}
+                for c in self.checks
+            ],
+            "problems": list(self.problems),
+            "notes": list(self.notes),
+        }
+
+    def restore(self, verdict: Mapping[str, Any]) -> None:
+        """Take the findings of :meth:`verdict` (read from a ledger) as this run's.
+
+        Raises:
+            ValueError: ``verdict`` is not what :meth:`verdict` writes.
+        """
+        try:
+            checks = [
+                RecordCheck(str(c["task"]), str(c["design"]), float.fromhex(c["recorded"]),
+                            None if c["replayed"] is None else float.fromhex(c["replayed"]),
+                            c["reproduced"] if c["reproduced"] in (True, False, None) else _malformed("reproduced"),
+                            None if c["reason"] is None else str(c["reason"]), float(c["seconds"]))
+                for c in verdict["checks"]
+            ]
+            problems, notes = [str(p) for p in verdict["problems"]], [str(n) for n in verdict["notes"]]
+        except (KeyError, TypeError, ValueError, AttributeError) as error:
+            raise ValueError(f"malformed verdict ({type(error).__name__}: {error})") from None
+        self.checks, self.problems, self.notes, self.from_ledger = checks, problems, notes, True
 
     @property
     def status(self) -> VerificationStatus:
@@ -382,6 +421,10 @@ class RunVerification:
         checked = [c for c in self.checks if c.reproduced is not None]
         reproduced = sum(c.reproduced is True for c in checked)
         return len(checked), reproduced, len(checked) - reproduced
+
+
+def _malformed(name: str) -> None:
+    raise ValueError(f"{name} is not true, false or null")
 
 
 def sample_records(
@@ -588,18 +631,60 @@ def replay_run(path: str, run_id: str) -> tuple[list[str], list[str]]:
         return optimizer_problems(store, run, store.evaluations(run_id))
 
 
+def _replay_target(target: tuple[int, str, str]) -> tuple[int, tuple[list[str], list[str]]]:
+    """(position, :func:`replay_run` of the store and run) for a replay process."""
+    position, path, run_id = target
+    return position, replay_run(path, run_id)
+
+
 def _replays(targets: Sequence[tuple[Path, str]], workers: int) -> Iterator[tuple[int, tuple[list[str], list[str]]]]:
     """(position in ``targets``, :func:`replay_run` of it) for every (store, run id), in this
-    process when ``workers`` is 1, else in that many spawned processes, as each ends."""
+    process when ``workers`` is 1, else in that many spawned processes, as each ends. The
+    processes are terminated when the caller stops early (Ctrl-C, SIGTERM): a replay in one
+    can take as long as its run's optimizer did."""
     if workers <= 1 or len(targets) <= 1:
         for position, (path, run_id) in enumerate(targets):
             yield position, replay_run(str(path), run_id)
         return
     context = multiprocessing.get_context("spawn")
-    with concurrent.futures.ProcessPoolExecutor(min(workers, len(targets)), mp_context=context) as pool:
-        futures = {pool.submit(replay_run, str(path), run_id): position for position, (path, run_id) in enumerate(targets)}
-        for future in concurrent.futures.as_completed(futures):
-            yield futures[future], future.result()
+    with context.Pool(min(workers, len(targets))) as pool:  # leaving the block terminates the processes
+        yield from pool.imap_unordered(
+            _replay_target, [(position, str(path), run_id) for position, (path, run_id) in enumerate(targets)]
+        )
+
+
+def verdict_conditions(
+    run: RunRecord, sample: int | None, seed: int, rtol: float, replay_optimizers: bool
+) -> dict[str, Any]:
+    """What a run's verdict depends on besides its records: the options of the sample and of the
+    comparison, and what of this installation decides an evaluation and a replay (morphbench's and
+    the key packages' versions, the simulator's, the run's tasks' and optimizer's, where they are
+    installed; the platform and its floating-point kernels). A ledger's verdict is reused only
+    under equal conditions (:mod:`morphbench.ledger`). The git revision is not among them: as
+    for a resumed run, a version stands for its behaviour."""
+    here = machine()
+    try:
+        optimizer_version: str | None = provenance(run.spec.optimizer).optimizer_version
+    except RegistryError:
+        optimizer_version = None
+    return {
+        "sample": "all" if sample is None else int(sample), "seed": int(seed), "rtol": float(rtol),
+        "replay": bool(replay_optimizers), "versions": _installed_versions(), "sim_version": SIM_VERSION,
+        "task_versions": {task: getattr(_installed_task(task), "version", None) for task in run.spec.tasks},
+        "optimizer_version": optimizer_version,
+        "platform": {key: here.get(key) for key in ("machine", "platform", "simd", "blas")},
+    }
+
+
+@dataclass
+class _Open:
+    """A run whose checks are under way: its conditions and digest (with a ledger), and how many
+    of its checks (re-evaluations, the replay) have not ended."""
+
+    verification: RunVerification
+    outstanding: int = 0
+    conditions: dict[str, Any] | None = None
+    digest: str | None = None
 
 
 def verify_stores(
@@ -611,8 +696,14 @@ def verify_stores(
     replay_optimizers: bool = True,
     run_ids: Collection[str] | None = None,
     replay_workers: int = 1,
+    ledger: VerificationLedger | None = None,
+    on_verdict: Callable[[RunVerification], None] | None = None,
 ) -> list[RunVerification]:
     """Check every run of every store (see the module docstring).
+
+    The sampled records of every run are evaluated again first, then the optimizers replayed; a
+    run's verdict is final when its last check ends, and is then added to ``ledger`` and handed
+    to ``on_verdict``.
 
     Args:
         paths: run store files (opened read-only).
@@ -625,41 +716,87 @@ def verify_stores(
         replay_workers: processes the optimizers are replayed in, one run each at a time (1: in
             this process). A replay redoes the optimizer's own work (a VAE's training, a GP's
             fits, surrogate rollouts), which for some optimizers outweighs the re-simulation.
+        ledger: where each run's verdict is kept as it becomes final; a run it holds a verdict
+            for, with the same records (:meth:`~morphbench.store.RunStore.run_digest`) and
+            :func:`verdict_conditions`, is not checked again but takes that verdict
+            (``from_ledger``).
+        on_verdict: called with each run's verification when its verdict is final (a verdict
+            from the ledger too), for progress.
 
     Raises:
         StoreError: a store cannot be read.
+        LedgerError: a verdict in ``ledger`` is malformed.
+        OSError: ``ledger`` cannot be written.
     """
     verifications: list[RunVerification] = []
-    pending: list[_Pending] = []
+    opened: list[_Open] = []
+    pending: list[tuple[_Open, _Pending]] = []
     jobs: list[EvaluationJob] = []
     replays: list[tuple[Path, str]] = []
-    replayed: list[RunVerification] = []
+    replayed: list[_Open] = []
+
+    def ended(entry: _Open) -> None:
+        entry.outstanding -= 1
+        if entry.outstanding == 0:
+            final(entry)
+
+    def final(entry: _Open) -> None:
+        if ledger is not None and entry.digest is not None and entry.conditions is not None:
+            ledger.add(entry.verification.run.run_id, entry.digest, entry.conditions, entry.verification.verdict(),
+                       git_revision())
+        if on_verdict is not None:
+            on_verdict(entry.verification)
+
     for path in paths:
         with ReplayStore(path) as store:
             for run in store.runs():
                 if run_ids is not None and run.run_id not in run_ids:
                     continue
                 verification = RunVerification(Path(path), run)
+                verifications.append(verification)
+                entry = _Open(verification)
+                if ledger is not None:
+                    entry.conditions = verdict_conditions(run, sample, seed, rtol, replay_optimizers)
+                    entry.digest = store.run_digest(run.run_id)
+                    kept = ledger.entry(run.run_id, entry.digest, entry.conditions)
+                    if kept is not None:
+                        try:
+                            verification.restore(kept["verdict"])
+                        except ValueError as error:
+                            raise LedgerError(f"{ledger.path}: the verdict of run {run.run_id} is malformed ({error}); "
+                                              f"remove its line to verify the run again") from None
+                        if on_verdict is not None:
+                            on_verdict(verification)
+                        continue
+                opened.append(entry)
                 records = store.evaluations(run.run_id)
                 verification.problems += rule_problems(run, records)
                 verification.problems += provenance_problems(run)
                 if replay_optimizers:
                     replays.append((Path(path), run.run_id))
-                    replayed.append(verification)
+                    replayed.append(entry)
+                    entry.outstanding += 1
                 settings = _job_settings(run)
                 for record in sample_records(run.run_id, records, sample, seed):
                     check = RecordCheck(record.task, record.design, record.fitness)
                     verification.checks.append(check)
                     check.reason = _unchecked_reason(run, record.task)
                     if check.reason is None:
-                        pending.append(_Pending(verification, check, record.info, _artifacts(store, run.run_id, record)))
+                        pending.append((entry, _Pending(verification, check, record.info,
+                                                        _artifacts(store, run.run_id, record))))
                         jobs.append(evaluation_job(run.spec, record.task, record.design, *settings))
-                verifications.append(verification)
-    for position, (problems, notes) in _replays(replays, replay_workers):
-        replayed[position].problems += problems
-        replayed[position].notes += notes
+                        entry.outstanding += 1
+    for entry in opened:
+        if entry.outstanding == 0:
+            final(entry)
     for position, outcome in executor.run(jobs) if jobs else ():
-        _compare(pending[position], outcome, rtol)
+        entry, waiting = pending[position]
+        _compare(waiting, outcome, rtol)
+        ended(entry)
+    for position, (problems, notes) in _replays(replays, replay_workers):
+        replayed[position].verification.problems += problems
+        replayed[position].verification.notes += notes
+        ended(replayed[position])
     return verifications
 
 
@@ -724,8 +861,11 @@ def format_report(verifications: Sequence[RunVerification]) -> list[str]:
         lines += [f"  PROBLEM run {v.run.run_id}: {problem}" for problem in v.problems]
         lines += [f"  note: {note}" for note in dict.fromkeys(v.notes)]
     counts = {status: sum(v.status == status for v in verifications) for status in VerificationStatus}
+    kept = sum(v.from_ledger for v in verifications)
     lines.append(
         f"{len(verifications)} run(s): " + ", ".join(f"{counts[status]} {status}" for status in VerificationStatus)
+        + (f"; {kept} of them from the ledger, verified before on the same records with the same options and "
+           "versions" if kept else "")
     )
     drifts = _cross_cpu_drifts(verifications)
     if drifts and all(tolerance is not None and drift <= tolerance for drift, tolerance in drifts):
@@ -776,11 +916,15 @@ def register_command(subparsers: Any) -> None:
                              "(default: all cores)")
     verify.add_argument("--executor", default="process", metavar="process|inline|ray[:ADDRESS]")
     verify.add_argument("--no-replay", action="store_true", help="do not replay the optimizers against the records")
+    verify.add_argument("--ledger", type=Path, default=None, metavar="PATH",
+                        help="keep each run's verdict in PATH as it ends, and take the verdicts PATH already holds "
+                             "for the same records, options and versions: a long verification resumes")
     verify.set_defaults(func=verify_command)
 
 
 def verify_command(args: argparse.Namespace) -> int:
-    """Run ``bench verify``; returns 0 when every run is verified, 1 otherwise, 2 on bad input."""
+    """Run ``bench verify``; returns 0 when every run is verified, 1 otherwise, 2 on bad input,
+    130 or 143 when Ctrl-C or SIGTERM stopped it (the verdicts already kept stay in the ledger)."""
     if args.sample < 0:
         return _usage(f"--sample must be >= 0, got {args.sample}")
     if not (args.rtol >= 0.0 and math.isfinite(args.rtol)):
@@ -794,18 +938,37 @@ def verify_command(args: argparse.Namespace) -> int:
     if not paths:
         return _usage("give the run stores to verify with --store PATH [PATH ...], or --reference for the reference "
                       "shipped with morphbench")
+    ledger = None
+    if args.ledger is not None:
+        from morphbench.cli import writable_problem  # the command line imports this module
+
+        problem = writable_problem(args.ledger)
+        if problem:
+            return _usage(f"--ledger {args.ledger}: {problem}; choose a writable --ledger PATH")
+        try:
+            ledger = VerificationLedger(args.ledger)
+        except LedgerError as error:
+            return _usage(str(error))
     try:
         executor = make_executor(args.executor, args.workers)
     except (ValueError, ImportError) as error:
         return _usage(str(error))
+    progress = _Progress(ledger)
     try:
-        with executor:
+        with executor, stops_raise():
             verifications = verify_stores(
                 paths, executor, None if args.all else args.sample, args.rtol, args.seed, not args.no_replay, args.run,
-                replay_workers=_replay_workers(args.executor, args.workers),
+                replay_workers=_replay_workers(args.executor, args.workers), ledger=ledger, on_verdict=progress,
             )
-    except StoreError as error:
+    except (StoreError, LedgerError) as error:
         return _usage(str(error))
+    except KeyboardInterrupt as stop:
+        ignore_further_stops()
+        kept = (f"the verdicts of {progress.ended} run(s) are kept in {args.ledger}; resume with: "
+                f"bench {shlex.join(args.argv)}" if ledger is not None
+                else "no verdict is kept; give --ledger PATH to keep each run's verdict as it ends and resume")
+        print(f"bench verify: {stopped_how(stop)}; {kept}", file=sys.stderr)
+        return exit_status(stop)
     if args.run is not None:
         unknown = sorted(set(args.run) - {v.run.run_id for v in verifications})
         if unknown:
@@ -813,6 +976,20 @@ def verify_command(args: argparse.Namespace) -> int:
     for line in format_report(verifications):
         print(line)
     return EXIT_OK if all(v.status == VerificationStatus.VERIFIED for v in verifications) else EXIT_FAILED
+
+
+class _Progress:
+    """``bench verify``'s progress on stderr: one line per run whose verdict is final."""
+
+    def __init__(self, ledger: VerificationLedger | None) -> None:
+        self.ledger = ledger
+        self.ended = 0
+
+    def __call__(self, verification: RunVerification) -> None:
+        self.ended += 1
+        source = "from the ledger" if verification.from_ledger else "checked"
+        print(f"bench verify: run {verification.run.run_id} ({verification.run.spec.label()}): {verification.status}, "
+              f"{source} ({self.ended} run(s) ended)", file=sys.stderr, flush=True)
 
 
 def _replay_workers(executor: str, workers: int | None) -> int:
