@@ -4,7 +4,7 @@
     bench run --task NAME [NAME ...] | all  --optimizer NAME [NAME ...]  [--budget 1000]
               [--seed S [S ...]] [--protocol NAME[:key=value,...]] [--param key=value]
               [--workers N] [--executor process | ray[:ADDRESS]] [--store PATH]
-              [--concurrent-runs N]
+              [--concurrent-runs N] [--optimizer-processes N]
     bench report --store PATH [PATH ...] --out DIR [--reference]
     bench leaderboard --store PATH [PATH ...] --out DIR [--reference]
     bench show --task NAME --design DIGITS [--png FILE | --gif FILE]
@@ -23,7 +23,7 @@ import shlex
 import sqlite3
 import sys
 import tempfile
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from pathlib import Path
 from typing import Any
 
@@ -47,6 +47,8 @@ from morphbench.store import RunSpec, RunStatus, RunStore, StoreError
 
 DEFAULT_STORE = Path("results") / "morphbench.sqlite"
 EXIT_OK, EXIT_FAILED_RUNS, EXIT_USAGE = 0, 1, 2
+OPTIMIZER_PROCESSES_HELP = ("run the open runs' optimizers in N local processes, so that N runs' optimizer work (GP fits, "
+                            "VAE training, surrogate rollouts) proceeds at once; default 0: in this process")
 LOG_WIDTH = 10_000
 """Line width of output that is not a terminal (logs, CI): wide enough that nothing is cut."""
 
@@ -59,14 +61,15 @@ def shape_argument(text: str) -> tuple[int, int]:
         raise argparse.ArgumentTypeError(str(error)) from None
 
 
-def _at_least_one(flag: str) -> Any:
+def at_least(flag: str, minimum: int = 1) -> Callable[[str], int]:
+    """An argparse ``type`` for ``flag``: a whole number of at least ``minimum``."""
     def parse(text: str) -> int:
         try:
             value = int(text)
         except ValueError:
             raise argparse.ArgumentTypeError(f"{flag} must be a whole number, got {text!r}") from None
-        if value < 1:
-            raise argparse.ArgumentTypeError(f"{flag} must be at least 1, got {value}")
+        if value < minimum:
+            raise argparse.ArgumentTypeError(f"{flag} must be at least {minimum}, got {value}")
         return value
 
     return parse
@@ -169,7 +172,7 @@ def _run(args: argparse.Namespace) -> int:
     return execute_specs(
         specs, console, "bench run", args.store, args.executor, args.workers, _resume_command(args),
         stall_limit=args.stall_limit, retry_failed=args.retry_failed, verbose=args.verbose,
-        concurrent_runs=args.concurrent_runs,
+        concurrent_runs=args.concurrent_runs, optimizer_processes=args.optimizer_processes,
     )
 
 
@@ -192,6 +195,7 @@ def execute_specs(
     retry_failed: bool = False,
     verbose: bool = False,
     concurrent_runs: int | None = None,
+    optimizer_processes: int = 0,
 ) -> int:
     """Run (or resume) planned ``specs`` into the store at ``store_path``, as `bench run` does.
 
@@ -233,7 +237,7 @@ def execute_specs(
         with stops_raise(), store, executor, reporter:
             summaries = execute(
                 specs, store, executor, reporter, stall_limit=stall_limit, retry_failed=retry_failed,
-                concurrent_runs=concurrent_runs,
+                concurrent_runs=concurrent_runs, optimizer_processes=optimizer_processes,
             )
     except KeyboardInterrupt as stop:  # Ctrl-C, or SIGTERM (Terminated): every open run's lease is released
         ignore_further_stops()
@@ -275,21 +279,23 @@ def build_parser() -> argparse.ArgumentParser:
         help="optimizer parameter, repeatable; optimizer.key=value applies to one optimizer only",
     )
     run.add_argument(
-        "--workers", type=_at_least_one("--workers"), default=None, metavar="N",
+        "--workers", type=at_least("--workers"), default=None, metavar="N",
         help="worker processes (default: all cores; more than the cores are capped)",
     )
     run.add_argument("--executor", default="process", metavar="process|inline|ray[:ADDRESS]")
     run.add_argument("--store", type=Path, default=DEFAULT_STORE, metavar="PATH", help=f"run store (default {DEFAULT_STORE})")
     run.add_argument("--shape", type=shape_argument, default=DEFAULT_SHAPE, metavar="ROWSxCOLS", help="design shape (default 5x5)")
     run.add_argument(
-        "--stall-limit", type=_at_least_one("--stall-limit"), default=STALL_LIMIT, metavar="N",
+        "--stall-limit", type=at_least("--stall-limit"), default=STALL_LIMIT, metavar="N",
         help=f"stop a run after N generations without a new design (default {STALL_LIMIT})",
     )
     run.add_argument("--retry-failed", action="store_true", help="resume runs recorded as failed")
     run.add_argument(
-        "--concurrent-runs", type=_at_least_one("--concurrent-runs"), default=None, metavar="N",
+        "--concurrent-runs", type=at_least("--concurrent-runs"), default=None, metavar="N",
         help="keep N runs open at once (1: one after another); default: open another run whenever a worker would idle",
     )
+    run.add_argument("--optimizer-processes", type=at_least("--optimizer-processes", 0), default=0, metavar="N",
+                     help=OPTIMIZER_PROCESSES_HELP)
     run.add_argument("-v", "--verbose", action="store_true", help="show failed runs' full reasons (tracebacks)")
     run.set_defaults(func=_run)
 

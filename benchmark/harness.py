@@ -27,7 +27,10 @@ opens when fewer evaluations are out than the executor has workers, so at most o
 worker is ever open, about ``workers / generation size + 1`` in practice (``concurrent_runs``
 fixes the number instead; 1 runs them one after another). A run's records depend only on its
 own ask/tell sequence, never on the runs beside it, so they are exactly those it gets alone.
-The optimizers' ask and tell run in the calling thread, one at a time.
+The optimizers' ask and tell run in the calling thread, one at a time, or in optimizer
+processes (``optimizer_processes``, :mod:`morphbench.hosts`), where several runs' optimizer work
+proceeds at once; a run with a call out on its process is not told or asked again until the
+reply arrives, and its records are the same as in the calling thread.
 
 Resume: re-running a spec that is not finished rebuilds its optimizer and replays the loop.
 Recorded designs are answered from the store exactly as they were answered the first time (a
@@ -38,6 +41,7 @@ whose optimizer asks differently from what was recorded fails the run as non-det
 
 from __future__ import annotations
 
+import contextlib
 import functools
 import os
 import platform
@@ -59,6 +63,17 @@ from morphbench.api import Candidate, Optimizer, Result
 from morphbench.design import DEFAULT_SHAPE, DesignSpace, InvalidDesignError
 from morphbench.evaluation import evaluation_seed
 from morphbench.executors import EvaluationJob, Executor, ExecutorError, JobOutcome
+from morphbench.hosts import (
+    ASK,
+    CONSTRUCTED,
+    SENT,
+    TELL,
+    LocalOptimizer,
+    OptimizerProcesses,
+    OptimizerReply,
+    OptimizerRequest,
+    ProcessOptimizer,
+)
 from morphbench.params import ParameterError, resolve_params
 from morphbench.protocols.base import Protocol
 from morphbench.registry import OPTIMIZERS, PROTOCOLS, TASKS, RegistryError
@@ -72,7 +87,6 @@ from morphbench.store import (
     RunStatus,
     RunStore,
 )
-from morphbench.surrogate import SurrogateRollouts, bind_rollouts
 from morphbench.tasks.spec import TaskSpec
 
 STALL_LIMIT = 20
@@ -88,6 +102,8 @@ BUDGET_PARAMETER = "budget"
 """An optimizer declaring a parameter of this name gets the run's budget in it; no user may set it."""
 HEARTBEAT_S = 10.0
 """Seconds between refreshes of a running run's lease in the store."""
+PROCESS_POLL_S = 0.01
+"""How often the scheduler looks for optimizer processes' replies while evaluations are out."""
 
 
 class PlanError(ValueError):
@@ -495,10 +511,11 @@ class _Run:
         self.cpu_seconds = 0.0
         """CPU time of the evaluations this run received in this invocation."""
         self.began = time.perf_counter()
-        self.optimizer: Optimizer | None = None
-        self.service: SurrogateRollouts | None = None
+        self.optimizer: LocalOptimizer | ProcessOptimizer | None = None
         self.stalled_for = 0
         self.asked: _Asked | None = None
+        self.calling = False
+        """True while a call on the optimizer (in an optimizer process) is out."""
 
     def summary(self, status: RunStatus | Skipped, reason: str | None, seconds: float) -> RunSummary:
         return RunSummary(
@@ -537,11 +554,8 @@ class _Run:
         self.rejected += 1
         return Result(candidate.task, np.asarray(candidate.design), task.invalid_fitness, False, {"rejected": reason})
 
-    def _ask(self, optimizer: Optimizer) -> list[Candidate]:
-        try:
-            candidates = optimizer.ask()
-        except Exception:
-            raise RunFailed(f"{self.spec.optimizer}.ask() raised in generation {self.generation}:\n{traceback.format_exc()}")
+    def _validated(self, candidates: Any) -> list[Candidate]:
+        """``ask()``'s answer, checked: a non-empty list of :class:`Candidate` of the run's tasks."""
         if not isinstance(candidates, list):
             raise RunFailed(f"{self.spec.optimizer}.ask() returned {type(candidates).__name__}, expected a list of Candidate")
         if not candidates:
@@ -567,15 +581,11 @@ class _Run:
         self._note(record)
         self.reporter.progress(self.run_id, len(self.records), self._overall_best())
 
-    def start(self) -> None:
-        """Build the run's optimizer (and its surrogate rollouts, when it uses them)."""
+    def start(self, processes: OptimizerProcesses | None) -> None:
+        """Give the run its optimizer: in this process, or in one of ``processes``. It is built
+        (with its surrogate rollouts, when it uses them) by the first call."""
         self.began = time.perf_counter()
-        optimizer_class = OPTIMIZERS.get(self.spec.optimizer)
-        try:
-            self.optimizer = optimizer_class(self.space, list(self.spec.tasks), self.spec.seed, **self.spec.optimizer_params)
-        except Exception:
-            raise RunFailed(f"{self.spec.optimizer} could not be constructed:\n{traceback.format_exc()}")
-        self.service = bind_rollouts(self.optimizer, self.spec.seed, self.space, self.tasks)
+        self.optimizer = LocalOptimizer(self.spec) if processes is None else processes.optimizer(self.spec)
 
     def spent(self) -> bool:
         """True when every task's budget is spent."""
@@ -586,11 +596,10 @@ class _Run:
         """True while evaluations of the asked generation are out."""
         return self.asked is not None and self.asked.outstanding > 0
 
-    def ask(self) -> list[EvaluationJob]:
-        """Ask one generation, answer what the records and the rules answer, charge the new
-        designs; return the evaluations still needed, by job position (see the module doc)."""
-        assert self.optimizer is not None and self.asked is None
-        candidates = self._ask(self.optimizer)
+    def _charge(self, candidates: list[Candidate]) -> list[EvaluationJob]:
+        """Take the asked generation: answer what the records and the rules answer, charge the
+        new designs; return the evaluations still needed, by job position (see the module doc)."""
+        assert self.asked is None
         asked = _Asked(candidates, [None] * len(candidates), {}, [], 0, 0)
         jobs: list[EvaluationJob] = []
         for position, candidate in enumerate(candidates):
@@ -656,30 +665,63 @@ class _Run:
         self.asked.results[self.asked.first_position[(record.task, record.design)]] = self._result(record, cached=False, artifacts=kept)
         self.asked.outstanding -= 1
 
-    def tell(self) -> tuple[RunStatus, str] | None:
-        """Tell the asked generation, all of it answered; return ``(RunStatus.STALLED, reason)`` when the
-        run has now gone :attr:`stall_limit` generations without charging anything, else ``None``."""
-        assert self.optimizer is not None and self.asked is not None and not self.waiting
-        asked, self.asked = self.asked, None
-        for position, candidate in enumerate(asked.candidates):
-            if asked.results[position] is None:
-                digits = self.space.encode(candidate.design)
-                asked.results[position] = self._result(self.records[(candidate.task, digits)], cached=True)
-        try:
-            self.optimizer.tell(list(asked.results))  # type: ignore[arg-type]
-        except Exception:
-            raise RunFailed(f"{self.spec.optimizer}.tell() raised in generation {self.generation}:\n{traceback.format_exc()}")
-        self._store_reports(self.optimizer)
-        if self.service is not None:
-            self._store_rollouts(self.service)
-        self.generation += 1
-        self.stalled_for = 0 if asked.charged else self.stalled_for + 1
+    def next_request(self) -> OptimizerRequest | tuple[RunStatus, str | None]:
+        """The next call on the optimizer, with nothing of the asked generation out: tell its
+        results, all of them answered, and ask the next one unless the run then stalls or its
+        budget is spent; or the run's ending when there is nothing to tell or ask."""
+        assert not self.waiting and not self.calling
+        results = None
+        stalls = False
+        if self.asked is not None:
+            for position, candidate in enumerate(self.asked.candidates):
+                if self.asked.results[position] is None:
+                    digits = self.space.encode(candidate.design)
+                    self.asked.results[position] = self._result(self.records[(candidate.task, digits)], cached=True)
+            results = list(self.asked.results)
+            stalls = (0 if self.asked.charged else self.stalled_for + 1) >= self.stall_limit
+        ask = not stalls and not self.spent()
+        if results is None and not ask:
+            return self.conclude()
+        return OptimizerRequest(self.run_id, results, ask)  # type: ignore[arg-type]
+
+    def take_reply(self, reply: OptimizerReply) -> list[EvaluationJob] | tuple[RunStatus, str | None]:
+        """Apply the optimizer's reply: the tell (its reports and rollout costs kept, the
+        generation counted, the stall rule applied), then the new generation charged. Returns
+        the evaluations it needs, or the run's ending (stalled, or finished with its budget spent).
+
+        Raises:
+            RunFailed: the call failed, or ``ask()`` returned something else than candidates.
+        """
+        self.calling = False
+        if reply.told:
+            assert self.asked is not None
+            asked, self.asked = self.asked, None
+            for task, data in reply.reports:
+                self.store.add_diagnostics(self.run_id, self.generation, task, data)
+            if reply.rollouts is not None and reply.rollouts[1]:
+                self.store.record_surrogate_rollouts(self.run_id, self.generation, reply.rollouts[1], reply.rollouts[0])
+            self.generation += 1
+            self.stalled_for = 0 if asked.charged else self.stalled_for + 1
+        if reply.failure is not None:
+            raise RunFailed(self._failure(*reply.failure))
         if self.stalled_for >= self.stall_limit:
             return RunStatus.STALLED, (
                 f"{self.spec.optimizer} proposed nothing new for {self.stalled_for} consecutive generations "
                 f"(stall limit {self.stall_limit}); stopped at {sum(self.charged.values())} evaluations"
             )
-        return None
+        if reply.candidates is None:
+            return self.conclude()
+        return self._charge(self._validated(reply.candidates))
+
+    def _failure(self, what: str, detail: str) -> str:
+        """The reason stored for a failed call on the optimizer."""
+        if what == CONSTRUCTED:
+            return f"{self.spec.optimizer} could not be constructed:\n{detail}"
+        if what in (ASK, TELL):
+            return f"{self.spec.optimizer}.{what}() raised in generation {self.generation}:\n{detail}"
+        if what == SENT:
+            return f"{self.spec.optimizer}'s answer could not be sent from its optimizer process:\n{detail}"
+        return f"{self.spec.optimizer}: {detail}"
 
     def conclude(self) -> tuple[RunStatus, None]:
         """End a run whose budget is spent: ``(RunStatus.FINISHED, None)``.
@@ -691,17 +733,6 @@ class _Run:
         if unreplayed > 0:
             raise RunFailed(f"replay diverged: {unreplayed} recorded evaluations were never asked again")
         return RunStatus.FINISHED, None
-
-    def _store_reports(self, optimizer: Optimizer) -> None:
-        """Keep what the optimizer reported through ``record`` during this generation."""
-        for task, data in optimizer.take_reports():
-            self.store.add_diagnostics(self.run_id, self.generation, task, data)
-
-    def _store_rollouts(self, service: SurrogateRollouts) -> None:
-        """Record what this generation's surrogate rollouts cost (set, so a replay counts it once)."""
-        steps, rollouts = service.take_steps()
-        if rollouts:
-            self.store.record_surrogate_rollouts(self.run_id, self.generation, rollouts, steps)
 
     def _complete(self, placeholder: EvaluationRecord, outcome: JobOutcome) -> EvaluationRecord:
         if outcome.error is not None or outcome.fitness is None:
@@ -717,32 +748,39 @@ class _Run:
 class _Scheduler:
     """Drives the ask/tell loops of several runs over one executor, generations of all in flight.
 
-    Every open run either has evaluations out on the executor or is being told and asked again:
-    as soon as the last evaluation of a run's generation arrives, the run is told, asked its next
-    generation and its new jobs are queued behind the others, so a worker never waits for one
-    run's tail while another run has work. A new run is opened from ``runs`` when
-    ``concurrent_runs`` is given and fewer runs are open, or else when fewer evaluations are out
-    than the executor has workers (a worker would idle): so open runs never outnumber the workers,
-    and with generations of g designs about ``workers / g + 1`` are open.
+    Every open run either has evaluations out on the executor, or a call out on its optimizer
+    process, or is being told and asked again: as soon as the last evaluation of a run's
+    generation arrives, the run is told, asked its next generation and its new jobs are queued
+    behind the others, so a worker never waits for one run's tail while another run has work. A
+    new run is opened from ``runs`` when ``concurrent_runs`` is given and fewer runs are open, or
+    else when fewer evaluations are out than the executor has workers (a worker would idle) and,
+    with optimizer processes, one of them has no call out: so open runs never outnumber the
+    workers, and with generations of g designs about ``workers / g + 1`` are open.
 
     Args:
         executor: where evaluations run.
         concurrent_runs: how many runs to keep open; ``None`` chooses as above.
         ended: called with each run and its final ``(status, reason)`` when it ends.
+        processes: where the runs' optimizers live; ``None``: in this process, each call
+            answered at once.
     """
 
-    def __init__(self, executor: Executor, concurrent_runs: int | None, ended: Callable[[_Run, RunStatus, str | None], None]):
+    def __init__(self, executor: Executor, concurrent_runs: int | None, ended: Callable[[_Run, RunStatus, str | None], None],
+                 processes: OptimizerProcesses | None = None):
         self.executor = executor
         self.concurrent_runs = concurrent_runs
         self.ended = ended
+        self.processes = processes
         self.open: list[_Run] = []
         self.tickets: dict[int, tuple[_Run, int]] = {}
         """Executor ticket -> (run, job position in its generation)."""
+        self.calls: dict[str, _Run] = {}
+        """Run id -> run, for the runs whose optimizer process has a call out."""
 
     def _wants_run(self) -> bool:
         if self.concurrent_runs is not None:
             return len(self.open) < self.concurrent_runs
-        return len(self.tickets) < self.executor.workers
+        return len(self.tickets) < self.executor.workers and (self.processes is None or self.processes.idle())
 
     def drive(self, runs: Iterator[_Run]) -> None:
         """Open runs from ``runs`` as capacity frees and drive each to its end.
@@ -760,26 +798,41 @@ class _Scheduler:
                         remaining = False
                     else:
                         self.open.append(run)
-                        self._step(run, run.start)
-                if not self.tickets:
+                        self._step(run, functools.partial(self._open, run))
+                if not self.tickets and not self.calls:
                     if not remaining:
                         return
                     continue
-                for ticket, outcome in self.executor.collect():
+                if self.calls:
+                    assert self.processes is not None
+                    outcomes = self.executor.collect(PROCESS_POLL_S) if self.tickets else []
+                    for reply in self.processes.replies(0.0 if self.tickets else None):
+                        run = self.calls.pop(reply.run_id)
+                        self._step(run, functools.partial(self._advance, run, reply))
+                else:
+                    outcomes = self.executor.collect()
+                for ticket, outcome in outcomes:
                     entry = self.tickets.pop(ticket, None)
                     if entry is not None:
                         run, position = entry
-                        self._step(run, functools.partial(run.receive, position, outcome))
+                        self._step(run, functools.partial(self._received, run, position, outcome))
         finally:
             if self.tickets:
                 self.executor.cancel(list(self.tickets))
                 self.tickets.clear()
 
-    def _step(self, run: _Run, action: Callable[[], None]) -> None:
-        """Do ``action`` for ``run``, then advance it if nothing of its generation is out; end it when it ends."""
+    def _open(self, run: _Run) -> tuple[RunStatus, str | None] | None:
+        run.start(self.processes)
+        return self._advance(run)
+
+    def _received(self, run: _Run, position: int, outcome: JobOutcome) -> tuple[RunStatus, str | None] | None:
+        run.receive(position, outcome)
+        return None if run.waiting else self._advance(run)
+
+    def _step(self, run: _Run, action: Callable[[], tuple[RunStatus, str | None] | None]) -> None:
+        """Do ``action`` for ``run`` (it returns the run's ending, if it ends); end it when it ends."""
         try:
-            action()
-            ending = None if run.waiting else self._advance(run)
+            ending = action()
         except (KeyboardInterrupt, ExecutorError):
             raise
         except RunFailed as failure:
@@ -789,16 +842,25 @@ class _Scheduler:
         if ending is not None:
             self._end(run, *ending)
 
-    def _advance(self, run: _Run) -> tuple[RunStatus, str | None] | None:
-        """Tell and ask ``run`` until it has evaluations out (``None``) or ends (its status and reason)."""
+    def _advance(self, run: _Run, reply: OptimizerReply | None = None) -> tuple[RunStatus, str | None] | None:
+        """Apply ``reply`` (when given), then tell and ask ``run`` until it has evaluations or a
+        call out (``None``) or it ends (its status and reason)."""
+        assert run.optimizer is not None
         while True:
-            if run.asked is not None:
-                stalled = run.tell()
-                if stalled is not None:
-                    return stalled
-            if run.spent():
-                return run.conclude()
-            for position, job in enumerate(run.ask()):
+            if reply is None:
+                request = run.next_request()
+                if not isinstance(request, OptimizerRequest):
+                    return request
+                reply = run.optimizer.call(request)
+                if reply is None:
+                    run.calling = True
+                    self.calls[run.run_id] = run
+                    return None
+            taken = run.take_reply(reply)
+            reply = None
+            if not isinstance(taken, list):
+                return taken
+            for position, job in enumerate(taken):
                 self.tickets[self.executor.submit(job)] = (run, position)
             if run.waiting:
                 return None
@@ -809,6 +871,9 @@ class _Scheduler:
             self.executor.cancel(left)
             for ticket in left:
                 del self.tickets[ticket]
+        self.calls.pop(run.run_id, None)
+        if run.optimizer is not None:
+            run.optimizer.close()
         self.open.remove(run)
         self.ended(run, status, reason)
 
@@ -946,6 +1011,7 @@ def execute(
     stall_limit: int = STALL_LIMIT,
     retry_failed: bool = False,
     concurrent_runs: int | None = None,
+    optimizer_processes: int = 0,
 ) -> Execution:
     """Run (or resume) every spec, several at once on one executor; a failing run is recorded
     and the others go on.
@@ -962,9 +1028,14 @@ def execute(
         retry_failed: resume runs recorded as failed instead of only reporting them.
         concurrent_runs: how many runs to keep open at once (>= 1; 1 runs them one after
             another); ``None`` opens another run whenever a worker would otherwise idle.
+        optimizer_processes: run the open runs' optimizers in this many local processes
+            (:class:`morphbench.hosts.OptimizerProcesses`), so that several runs' optimizer work
+            proceeds at once; 0 runs them in this process, one call at a time. The records are
+            the same either way.
 
     Raises:
-        ValueError: ``stall_limit`` or ``concurrent_runs`` is below 1; nothing has been run.
+        ValueError: ``stall_limit`` or ``concurrent_runs`` is below 1, or
+            ``optimizer_processes`` below 0; nothing has been run.
         KeyboardInterrupt, ExecutorError: the command was interrupted, or the executor cannot
             evaluate at all; every open run's records are kept and its lease released, so
             the same call resumes them.
@@ -978,6 +1049,8 @@ def execute(
         raise ValueError(f"the stall limit must be at least 1 generation, got {stall_limit}")
     if concurrent_runs is not None and concurrent_runs < 1:
         raise ValueError(f"concurrent runs must be at least 1, got {concurrent_runs}")
+    if optimizer_processes < 0:
+        raise ValueError(f"optimizer processes must be at least 0, got {optimizer_processes}")
     began = time.perf_counter()
     reporter = reporter or SilentReporter()
     owner = f"{socket.gethostname()}:{os.getpid()}:{uuid.uuid4().hex[:8]}"
@@ -1023,9 +1096,10 @@ def execute(
         reporter.run_ended(summary)
         summaries[run.run_id] = summary
 
+    processes = OptimizerProcesses(optimizer_processes) if optimizer_processes else None
     try:
-        with leases:
-            _Scheduler(executor, concurrent_runs, ended).drive(claimed())
+        with leases, processes or contextlib.nullcontext():
+            _Scheduler(executor, concurrent_runs, ended, processes).drive(claimed())
     except BaseException:
         for run in leases.held():
             store.release(run.run_id, owner)

@@ -72,6 +72,7 @@ def _run(args: argparse.Namespace) -> int:
     return execute_specs(
         specs, console, "bench reference run", args.store, args.executor, args.workers,
         "bench " + shlex.join(args.argv), concurrent_runs=args.concurrent_runs,
+        optimizer_processes=args.optimizer_processes,
     )
 
 
@@ -173,16 +174,11 @@ def _claims(args: argparse.Namespace) -> int:
     return EXIT_OK
 
 
-def _at_least_one(text: str) -> int:
-    value = int(text)
-    if value < 1:
-        raise argparse.ArgumentTypeError(f"must be at least 1, got {value}")
-    return value
-
-
 def register_commands(commands: Any) -> None:
     """Add ``reference`` (with ``run``, ``pack``, ``shape``, ``headline`` and ``claims``) to the `bench` subparsers
     ``commands``."""
+    from morphbench.cli import OPTIMIZER_PROCESSES_HELP, at_least
+
     reference = commands.add_parser("reference", help="pack, check and summarise the reference shipped with morphbench")
     actions = reference.add_subparsers(dest="reference_command", required=True)
     run = actions.add_parser(
@@ -194,10 +190,12 @@ def register_commands(commands: Any) -> None:
     run.add_argument("--protocol", default=DEFAULT_PROTOCOL, metavar="NAME[:key=value,...]",
                      help=f"the table's protocol (default {DEFAULT_PROTOCOL})")
     run.add_argument("--executor", default="process", metavar="process|inline|ray[:ADDRESS]")
-    run.add_argument("--workers", type=_at_least_one, default=None, metavar="N",
+    run.add_argument("--workers", type=at_least("--workers"), default=None, metavar="N",
                      help="worker processes (default: all cores)")
-    run.add_argument("--concurrent-runs", type=_at_least_one, default=None, metavar="N",
+    run.add_argument("--concurrent-runs", type=at_least("--concurrent-runs"), default=None, metavar="N",
                      help="keep N runs open at once (default: another whenever a worker would idle)")
+    run.add_argument("--optimizer-processes", type=at_least("--optimizer-processes", 0), default=0, metavar="N",
+                     help=OPTIMIZER_PROCESSES_HELP)
     run.set_defaults(func=_run)
     pack = actions.add_parser(
         "pack", help="pack a finished store as the shipped reference",
@@ -215,7 +213,7 @@ def register_commands(commands: Any) -> None:
                            "unfinished runs are left out of the shipped copy")
     pack.set_defaults(func=_pack)
     shape = actions.add_parser("shape", help="the reference's methods x tasks x seeds x evaluations, and its row counts")
-    shape.add_argument("--evaluations", type=_at_least_one, default=REFERENCE_BUDGET, metavar="N",
+    shape.add_argument("--evaluations", type=at_least("--evaluations"), default=REFERENCE_BUDGET, metavar="N",
                        help=f"evaluations per run and task every table must have (default {REFERENCE_BUDGET})")
     shape.set_defaults(func=_shape)
     headline = actions.add_parser("headline", help="the README's headline table (Markdown) from the reference")

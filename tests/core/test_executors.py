@@ -118,6 +118,19 @@ def test_concurrent_runs_on_a_real_ray_cluster_give_the_records_of_runs_run_one_
 
 
 @pytest.mark.ray
+def test_optimizer_processes_beside_a_real_ray_cluster_give_the_records_of_optimizers_here(
+    tmp_path: Path, ray_cluster: str
+) -> None:
+    specs = plan_runs(["ga", "bo", "random"], ["Match-v0"], [0, 1], 30, optimizer_params={"bo.anchors": 500})
+    with RunStore(tmp_path / "here.sqlite") as store:
+        execute(specs, store, InlineExecutor())
+    with RunStore(tmp_path / "ray.sqlite") as store, RayExecutor(ray_cluster) as executor:
+        summaries = execute(specs, store, executor, optimizer_processes=2)
+    assert [s.status for s in summaries] == ["finished"] * 6
+    assert records(tmp_path / "here.sqlite") == records(tmp_path / "ray.sqlite")
+
+
+@pytest.mark.ray
 def test_bench_run_with_executor_ray_starts_a_local_cluster(tmp_path: Path) -> None:
     import sys
 
