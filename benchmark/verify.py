@@ -49,6 +49,7 @@ import json
 import math
 import multiprocessing
 import os
+import platform
 import shlex
 import sys
 from collections.abc import Callable, Collection, Iterator, Mapping, Sequence
@@ -659,9 +660,11 @@ def verdict_conditions(
     """What a run's verdict depends on besides its records: the options of the sample and of the
     comparison, and what of this installation decides an evaluation and a replay (morphbench's and
     the key packages' versions, the simulator's, the run's tasks' and optimizer's, where they are
-    installed; the platform and its floating-point kernels). A ledger's verdict is reused only
-    under equal conditions (:mod:`morphbench.ledger`). The git revision is not among them: as
-    for a resumed run, a version stands for its behaviour."""
+    installed; the processor architecture, the operating system and its C library, whose
+    mathematical functions numpy's float64 ``sin`` calls, and the floating-point kernels). A
+    ledger's verdict is reused only under equal conditions (:mod:`morphbench.ledger`). Neither
+    the git revision nor the kernel's release is among them: as for a resumed run, a version
+    stands for its behaviour, and the kernel does no arithmetic of an evaluation."""
     here = machine()
     try:
         optimizer_version: str | None = provenance(run.spec.optimizer).optimizer_version
@@ -672,7 +675,8 @@ def verdict_conditions(
         "replay": bool(replay_optimizers), "versions": _installed_versions(), "sim_version": SIM_VERSION,
         "task_versions": {task: getattr(_installed_task(task), "version", None) for task in run.spec.tasks},
         "optimizer_version": optimizer_version,
-        "platform": {key: here.get(key) for key in ("machine", "platform", "simd", "blas")},
+        "platform": {"machine": here.get("machine"), "system": platform.system(), "libc": "-".join(platform.libc_ver()),
+                     "simd": here.get("simd"), "blas": here.get("blas")},
     }
 
 

@@ -70,7 +70,8 @@ def test_other_options_or_another_installation_are_other_conditions(match_store:
         run = store.runs()[0]
     conditions = verdict_conditions(run, 3, 0, 0.0, True)
     assert conditions["versions"]["morphbench"] and conditions["sim_version"]
-    assert set(conditions["platform"]) == {"machine", "platform", "simd", "blas"}
+    assert set(conditions["platform"]) == {"machine", "system", "libc", "simd", "blas"}
+    assert conditions["platform"]["libc"].startswith("glibc-") or sys.platform != "linux"
     assert conditions["task_versions"] == {"Match-v0": TASKS.get("Match-v0").version}
 
 
