@@ -60,6 +60,8 @@ class VerificationLedger:
         self.path = Path(path)
         self._verdicts: dict[tuple[str, str, str], dict[str, Any]] = {}
         self._torn_from: int | None = None
+        self.added = 0
+        """Verdicts added through this object."""
         self._exists = self.path.exists() and self.path.stat().st_size > 0
         if self._exists:
             self._read()
@@ -128,4 +130,5 @@ class VerificationLedger:
             file.flush()
             os.fsync(file.fileno())
         self._exists, self._torn_from = True, None
+        self.added += 1
         self._verdicts[self._key(run_id, digest, conditions)] = entry

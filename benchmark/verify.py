@@ -957,7 +957,7 @@ def verify_command(args: argparse.Namespace) -> int:
         executor = make_executor(args.executor, args.workers)
     except (ValueError, ImportError) as error:
         return _usage(str(error))
-    progress = _Progress(ledger)
+    progress = _Progress()
     try:
         with executor, stops_raise():
             verifications = verify_stores(
@@ -968,7 +968,7 @@ def verify_command(args: argparse.Namespace) -> int:
         return _usage(str(error))
     except KeyboardInterrupt as stop:
         ignore_further_stops()
-        kept = (f"the verdicts of {progress.ended} run(s) are kept in {args.ledger}; resume with: "
+        kept = (f"{ledger.added} run verdict(s) added to {args.ledger}, which keeps {len(ledger)}; resume with: "
                 f"bench {shlex.join(args.argv)}" if ledger is not None
                 else "no verdict is kept; give --ledger PATH to keep each run's verdict as it ends and resume")
         print(f"bench verify: {stopped_how(stop)}; {kept}", file=sys.stderr)
@@ -985,8 +985,7 @@ def verify_command(args: argparse.Namespace) -> int:
 class _Progress:
     """``bench verify``'s progress on stderr: one line per run whose verdict is final."""
 
-    def __init__(self, ledger: VerificationLedger | None) -> None:
-        self.ledger = ledger
+    def __init__(self) -> None:
         self.ended = 0
 
     def __call__(self, verification: RunVerification) -> None:

@@ -183,7 +183,7 @@ def test_a_verification_stopped_by_sigterm_keeps_the_ended_verdicts_and_resumes(
     assert command.returncode == 143, (out, err)
     kept = len(_ledger_lines(ledger)) - 1
     assert 1 <= kept < 6
-    assert f"bench verify: terminated (SIGTERM); the verdicts of {kept} run(s) are kept in {ledger}; " \
+    assert f"bench verify: terminated (SIGTERM); {kept} run verdict(s) added to {ledger}, which keeps {kept}; " \
            f"resume with: bench {' '.join(argv)}" in err
     assert out == ""
 
