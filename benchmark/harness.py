@@ -482,10 +482,13 @@ class _Asked:
 class _Run:
     """One run's ask/tell loop against the store, in steps a scheduler drives.
 
-    :meth:`start` builds the optimizer; :meth:`ask` asks, answers and charges one generation and
-    returns the evaluations it needs; :meth:`receive` records each as it arrives; once none is
-    out, :meth:`tell` tells the generation (and says whether the run stalled); :meth:`spent`
-    says whether the budget is spent, and :meth:`conclude` ends a spent run.
+    :meth:`start` gives the run its optimizer (here or in an optimizer process);
+    :meth:`next_request` is the next call on it (tell the asked generation, all of it answered,
+    then ask the next one unless the run stalls or its budget is spent) or the run's ending;
+    :meth:`take_reply` applies the call's reply (the tell's reports, rollout costs and stall
+    count, then the new generation answered from the records and the rules and charged) and
+    returns the evaluations it needs; :meth:`receive` records each as it arrives;
+    :meth:`conclude` ends a spent run.
     """
 
     def __init__(self, spec: RunSpec, store: RunStore, reporter: Reporter, stall_limit: int):
