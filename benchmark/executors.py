@@ -42,7 +42,7 @@ import time
 import traceback
 from abc import ABC, abstractmethod
 from collections import deque
-from collections.abc import Iterable, Iterator, Sequence
+from collections.abc import Iterable, Iterator, Mapping, Sequence
 from dataclasses import dataclass, field
 from functools import lru_cache
 from multiprocessing.connection import Connection, wait
@@ -76,12 +76,34 @@ _HTTP2_PREFACE = b"PRI * HTTP/2.0\r\n\r\nSM\r\n\r\n"
 _HTTP2_EMPTY_SETTINGS = bytes([0, 0, 0, 4, 0, 0, 0, 0, 0])
 """An HTTP/2 frame header: length 0, type SETTINGS (4), no flags, stream 0."""
 _HTTP2_SETTINGS_TYPE = 4
-_WORKER_CODE = (
+_INTERPRETER_CODE = (
     "import sys; from multiprocessing.connection import Connection; "
     "connection = Connection(int(sys.argv[1])); sys.path[:] = connection.recv(); "
-    "from morphbench.executors import worker_main; worker_main(connection)"
+    "from {module} import {function}; {function}(connection)"
 )
-"""What a worker interpreter runs: take the caller's import path, then serve jobs."""
+"""What a helper interpreter runs: take the caller's import path, then serve the connection."""
+
+
+def start_interpreter(
+    module: str, function: str, environment: Mapping[str, str], output: IO[bytes] | None
+) -> tuple[subprocess.Popen[bytes], Connection]:
+    """Start a fresh Python interpreter that takes this process's import path and runs
+    ``module.function(connection)``; return the process and this side's connection.
+
+    The interpreter runs in a session of its own, so a Ctrl-C at the terminal reaches only the
+    command, which stops its helpers itself; it imports nothing of the caller's ``__main__``.
+    Its standard output and error go to ``output`` (``None``: the caller's).
+    """
+    ours, theirs = socket.socketpair()
+    process = subprocess.Popen(
+        [sys.executable, "-c", _INTERPRETER_CODE.format(module=module, function=function), str(theirs.fileno())],
+        pass_fds=(theirs.fileno(),), stdin=subprocess.DEVNULL, stdout=output,
+        stderr=None if output is None else subprocess.STDOUT, env=dict(environment), start_new_session=True,
+    )
+    theirs.close()
+    connection = Connection(ours.detach())
+    connection.send(list(sys.path))
+    return process, connection
 
 
 class ExecutorError(RuntimeError):
@@ -324,16 +346,9 @@ class _Worker:
     """One worker interpreter and the connection to it."""
 
     def __init__(self) -> None:
-        ours, theirs = socket.socketpair()
         self.output: IO[bytes] = tempfile.TemporaryFile()
-        self.process = subprocess.Popen(
-            [sys.executable, "-c", _WORKER_CODE, str(theirs.fileno())],
-            pass_fds=(theirs.fileno(),), stdin=subprocess.DEVNULL, stdout=self.output, stderr=subprocess.STDOUT,
-            env=_worker_environment(), start_new_session=True,
-        )
-        theirs.close()
-        self.connection = Connection(ours.detach())
-        self.connection.send(list(sys.path))
+        self.process, self.connection = start_interpreter("morphbench.executors", "worker_main", _worker_environment(),
+                                                          self.output)
         self.ready = False
         self.job: tuple[int, EvaluationJob] | None = None
         self.started: float | None = None

@@ -756,9 +756,12 @@ class _Scheduler:
     generation arrives, the run is told, asked its next generation and its new jobs are queued
     behind the others, so a worker never waits for one run's tail while another run has work. A
     new run is opened from ``runs`` when ``concurrent_runs`` is given and fewer runs are open, or
-    else when fewer evaluations are out than the executor has workers (a worker would idle) and,
-    with optimizer processes, one of them has no call out: so open runs never outnumber the
-    workers, and with generations of g designs about ``workers / g + 1`` are open.
+    else when fewer evaluations are out than the executor has workers (a worker would idle): so
+    open runs never outnumber the workers, and with generations of g designs about ``workers / g
+    + 1`` are open. With optimizer processes a run waiting for its optimizer holds no
+    evaluations, so a run also opens only when one of them has no call out, and never more than
+    workers + processes are open (each worker busy with one run's evaluations, each process with
+    another's call).
 
     Args:
         executor: where evaluations run.
@@ -783,7 +786,10 @@ class _Scheduler:
     def _wants_run(self) -> bool:
         if self.concurrent_runs is not None:
             return len(self.open) < self.concurrent_runs
-        return len(self.tickets) < self.executor.workers and (self.processes is None or self.processes.idle())
+        if self.processes is None:
+            return len(self.tickets) < self.executor.workers
+        return (len(self.tickets) < self.executor.workers and self.processes.idle()
+                and len(self.open) < self.executor.workers + self.processes.count)
 
     def drive(self, runs: Iterator[_Run]) -> None:
         """Open runs from ``runs`` as capacity frees and drive each to its end.

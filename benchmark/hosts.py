@@ -4,7 +4,7 @@ An optimizer's own work (a Gaussian process's fits, a VAE's training, surrogate 
 wherever its ``ask`` and ``tell`` run. In the command's process (:class:`LocalOptimizer`, the
 default) that work of every open run takes turns on one core while the executor's workers
 wait for the designs it will propose (docs/scheduling.md, "Limits"). :class:`OptimizerProcesses`
-keeps the optimizers in N spawned processes instead (``bench run --optimizer-processes N``),
+keeps the optimizers in N processes instead (``bench run --optimizer-processes N``),
 each holding the optimizers of the runs given to it, so that N runs' optimizer work proceeds at
 once, beside the evaluations of the others.
 
@@ -13,24 +13,26 @@ generation's results, take what the optimizer reported and what its surrogate ro
 then ask the next generation (:meth:`HostedOptimizer.answer`). The harness sends
 :class:`OptimizerRequest` and applies the :class:`OptimizerReply`; where the optimizer lives
 changes nothing it records, since the optimizer gets the same calls with the same results in the
-same order. An optimizer process inherits the command's environment (its BLAS and torch thread
-settings) and ignores Ctrl-C, which the command handles; it is terminated when the command
-ends.
+same order. An optimizer process is a fresh interpreter
+(:func:`morphbench.executors.start_interpreter`, as the evaluation workers are, so it imports
+nothing of a script's ``__main__``) with the command's environment (its BLAS and torch thread
+settings) and output, in a session of its own, so that Ctrl-C reaches only the command, which
+stops it.
 """
 
 from __future__ import annotations
 
-import multiprocessing
-import signal
-import sys
+import os
+import subprocess
 import traceback
-from collections.abc import Mapping, Sequence
+from collections.abc import Mapping
 from dataclasses import dataclass, field
 from multiprocessing.connection import Connection, wait
 from typing import Any
 
 from morphbench.api import Candidate, Optimizer, Result
 from morphbench.design import DesignSpace
+from morphbench.executors import start_interpreter
 from morphbench.registry import OPTIMIZERS, TASKS
 from morphbench.store import RunSpec
 from morphbench.surrogate import SurrogateRollouts, bind_rollouts
@@ -145,10 +147,9 @@ class LocalOptimizer:
         """Nothing to release."""
 
 
-def _host_main(connection: Connection, path: Sequence[str]) -> None:
-    """An optimizer process: answer requests for the runs it holds until told to stop."""
-    signal.signal(signal.SIGINT, signal.SIG_IGN)  # the command handles Ctrl-C and terminates this process
-    sys.path[:] = list(path)
+def host_main(connection: Connection) -> None:
+    """An optimizer process: answer requests for the runs it holds until told to stop (or the
+    command goes away)."""
     held: dict[str, HostedOptimizer] = {}
     while True:
         try:
@@ -166,6 +167,8 @@ def _host_main(connection: Connection, path: Sequence[str]) -> None:
             reply = held[payload.run_id].answer(payload)
             try:
                 connection.send(reply)
+            except OSError:  # the command went away
+                return
             except Exception:
                 connection.send(OptimizerReply(payload.run_id, reply.told, reply.reports, reply.rollouts,
                                                failure=(SENT, traceback.format_exc())))
@@ -174,12 +177,8 @@ def _host_main(connection: Connection, path: Sequence[str]) -> None:
 class _Process:
     """One optimizer process, seen from the command: its connection, its runs and the calls out."""
 
-    def __init__(self, context: Any) -> None:
-        self.connection, child = context.Pipe()
-        self.process = context.Process(target=_host_main, args=(child, list(sys.path)), daemon=True,
-                                       name="morphbench-optimizer")
-        self.process.start()
-        child.close()
+    def __init__(self) -> None:
+        self.process, self.connection = start_interpreter("morphbench.hosts", "host_main", os.environ, None)
         self.runs: set[str] = set()
         self.calls: list[str] = []
         """Run ids of the requests sent and not answered yet, in the order sent."""
@@ -193,9 +192,20 @@ class _Process:
                 self._died(error)
 
     def _died(self, error: BaseException) -> None:
-        self.process.join(timeout=1.0)
-        code = self.process.exitcode
+        try:
+            code = self.process.wait(timeout=1.0)
+        except subprocess.TimeoutExpired:
+            code = None
         self.dead = f"the optimizer process died ({'exit code ' + str(code) if code is not None else error})"
+
+    def stop(self) -> None:
+        """Wait a second for the process to stop (asked with ``None``), else terminate it."""
+        try:
+            self.process.wait(timeout=1.0)
+        except subprocess.TimeoutExpired:
+            self.process.terminate()
+            self.process.wait()
+        self.connection.close()
 
 
 class ProcessOptimizer:
@@ -240,10 +250,9 @@ class OptimizerProcesses:
     def optimizer(self, spec: RunSpec) -> ProcessOptimizer:
         """Give ``spec``'s run an optimizer in the process holding the fewest runs (a process that
         died is replaced first; the runs it held have failed)."""
-        context = multiprocessing.get_context("spawn")
         if not self._processes:
-            self._processes = [_Process(context) for _ in range(self.count)]
-        self._processes = [process if process.dead is None else _Process(context) for process in self._processes]
+            self._processes = [_Process() for _ in range(self.count)]
+        self._processes = [process if process.dead is None else _Process() for process in self._processes]
         process = min(self._processes, key=lambda p: len(p.runs))
         process.runs.add(spec.run_id)
         process.send(("open", spec))
@@ -281,14 +290,11 @@ class OptimizerProcesses:
         return replies
 
     def close(self) -> None:
-        """Stop every process (terminated if it does not stop at once)."""
+        """Stop every process (terminated if it does not stop within a second)."""
         for process in self._processes:
             process.send(None)
         for process in self._processes:
-            process.process.join(timeout=1.0)
-            if process.process.is_alive():
-                process.process.terminate()
-                process.process.join()
+            process.stop()
         self._processes = []
 
     def __enter__(self) -> OptimizerProcesses:

@@ -10,11 +10,11 @@ from pathlib import Path
 
 import pytest
 
-from morphbench.executors import InlineExecutor
+from morphbench.executors import InlineExecutor, ProcessExecutor
 from morphbench.harness import SilentReporter, execute, plan_runs
 from morphbench.store import RunStore
 
-from tests.core.test_concurrent_runs import table
+from tests.core.test_concurrent_runs import Events, table
 
 ROBOTS = dict(optimizers=["ga", "bo", "aiea", "morphvae-h"], tasks=["Walker-v0"], seeds=[0], budget=12,
               protocol="sine", optimizer_params={
@@ -178,3 +178,39 @@ def test_runs_begun_in_this_process_resume_in_optimizer_processes_as_if_never_st
         execute(plan_runs(**specs), store, InlineExecutor(), _StopAfter(16))
     assert sum(len(rows) - 1 for rows, _, _ in _everything(path).values()) == 16
     assert _run(path, 2, **specs) == whole
+
+
+SLOW_TELL = '''
+import time
+
+import numpy as np
+from morphbench import Candidate, Optimizer
+
+
+class SlowTell(Optimizer):
+    """One random design per generation; each tell takes 20 ms."""
+
+    name = "slow-tell"
+
+    def __init__(self, space, tasks, seed):
+        super().__init__(space, tasks, seed)
+        self.rng = np.random.default_rng(seed)
+
+    def ask(self):
+        return [Candidate(self.tasks[0], self.space.sample(self.rng, 1)[0])]
+
+    def tell(self, results):
+        time.sleep(0.02)
+'''
+
+
+def test_no_more_runs_are_open_than_workers_and_optimizer_processes(
+    tmp_path: Path, install_plugin: Callable[..., Path]
+) -> None:
+    install_plugin("slow-tell", {"morphbench.optimizers": {"slow-tell": "slow_tell:SlowTell"}}, {"slow_tell": SLOW_TELL})
+    events = Events()
+    specs = plan_runs(["slow-tell"], ["Match-v0"], list(range(16)), 8)
+    with RunStore(tmp_path / "s.sqlite") as store, ProcessExecutor(2) as executor:
+        summaries = execute(specs, store, executor, events, optimizer_processes=2)
+    assert [s.status for s in summaries] == ["finished"] * 16
+    assert 3 <= events.most_open() <= 4
