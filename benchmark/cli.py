@@ -4,7 +4,7 @@
     bench run --task NAME [NAME ...] | all  --optimizer NAME [NAME ...]  [--budget 1000]
               [--seed S [S ...]] [--protocol NAME[:key=value,...]] [--param key=value]
               [--workers N] [--executor process | ray[:ADDRESS]] [--store PATH]
-              [--concurrent-runs N] [--optimizer-processes N]
+              [--concurrent-runs N] [--optimizer-processes N] [--drain-after DURATION]
     bench report --store PATH [PATH ...] --out DIR [--reference]
     bench leaderboard --store PATH [PATH ...] --out DIR [--reference]
     bench show --task NAME --design DIGITS [--png FILE | --gif FILE]
@@ -19,6 +19,7 @@ from __future__ import annotations
 
 import argparse
 import os
+import re
 import shlex
 import sqlite3
 import sys
@@ -49,6 +50,8 @@ DEFAULT_STORE = Path("results") / "morphbench.sqlite"
 EXIT_OK, EXIT_FAILED_RUNS, EXIT_USAGE = 0, 1, 2
 OPTIMIZER_PROCESSES_HELP = ("run the open runs' optimizers in N local processes, so that N runs' optimizer work (GP fits, "
                             "VAE training, surrogate rollouts) proceeds at once; default 0: in this process")
+DRAIN_AFTER_HELP = ("open no run after DURATION (5400, 90m, 1h30m): the open runs go on to their end and the "
+                    "command ends with them, so a session with a time limit stops without interrupting runs")
 LOG_WIDTH = 10_000
 """Line width of output that is not a terminal (logs, CI): wide enough that nothing is cut."""
 
@@ -59,6 +62,18 @@ def shape_argument(text: str) -> tuple[int, int]:
         return parse_shape(text)
     except ValueError as error:
         raise argparse.ArgumentTypeError(str(error)) from None
+
+
+DURATION_UNITS = {"h": 3600.0, "m": 60.0, "s": 1.0}
+"""The units of a ``--drain-after`` duration."""
+
+
+def duration_argument(text: str) -> float:
+    """``--drain-after``'s type: seconds from ``5400``, ``90m``, ``1h30m`` or ``45s``."""
+    match = re.fullmatch(r"(?:(\d+(?:\.\d+)?)h)?(?:(\d+(?:\.\d+)?)m)?(?:(\d+(?:\.\d+)?)s?)?", text.strip())
+    if not text.strip() or match is None:
+        raise argparse.ArgumentTypeError(f"--drain-after must be a duration such as 5400, 90m or 1h30m, got {text!r}")
+    return sum(float(value) * DURATION_UNITS[unit] for value, unit in zip(match.groups(), "hms") if value)
 
 
 def at_least(flag: str, minimum: int = 1) -> Callable[[str], int]:
@@ -173,6 +188,7 @@ def _run(args: argparse.Namespace) -> int:
         specs, console, "bench run", args.store, args.executor, args.workers, _resume_command(args),
         stall_limit=args.stall_limit, retry_failed=args.retry_failed, verbose=args.verbose,
         concurrent_runs=args.concurrent_runs, optimizer_processes=args.optimizer_processes,
+        drain_after=args.drain_after,
     )
 
 
@@ -196,6 +212,7 @@ def execute_specs(
     verbose: bool = False,
     concurrent_runs: int | None = None,
     optimizer_processes: int = 0,
+    drain_after: float | None = None,
 ) -> int:
     """Run (or resume) planned ``specs`` into the store at ``store_path``, as `bench run` does.
 
@@ -237,7 +254,7 @@ def execute_specs(
         with stops_raise(), store, executor, reporter:
             summaries = execute(
                 specs, store, executor, reporter, stall_limit=stall_limit, retry_failed=retry_failed,
-                concurrent_runs=concurrent_runs, optimizer_processes=optimizer_processes,
+                concurrent_runs=concurrent_runs, optimizer_processes=optimizer_processes, drain_after=drain_after,
             )
     except KeyboardInterrupt as stop:  # Ctrl-C, or SIGTERM (Terminated): every open run's lease is released
         ignore_further_stops()
@@ -296,6 +313,7 @@ def build_parser() -> argparse.ArgumentParser:
     )
     run.add_argument("--optimizer-processes", type=at_least("--optimizer-processes", 0), default=0, metavar="N",
                      help=OPTIMIZER_PROCESSES_HELP)
+    run.add_argument("--drain-after", type=duration_argument, default=None, metavar="DURATION", help=DRAIN_AFTER_HELP)
     run.add_argument("-v", "--verbose", action="store_true", help="show failed runs' full reasons (tracebacks)")
     run.set_defaults(func=_run)
 

@@ -114,9 +114,9 @@ class Skipped(TextEnum):
     """The status of a run's summary when this invocation did not run it; never stored.
 
     A summary otherwise carries the run's :class:`~morphbench.store.RunStatus`: how it ended (or
-    had ended before). A run leased by another live process, or recorded with versions other
-    than the installed ones, is :attr:`SKIPPED`, its summary's reason says why, and the run keeps
-    its stored status (running).
+    had ended before). A run leased by another live process, recorded with versions other than
+    the installed ones, or not opened before the command's drain time (``drain_after``) is
+    :attr:`SKIPPED`, its summary's reason says why, and the run keeps its stored status.
     """
 
     SKIPPED = "skipped"
@@ -1021,6 +1021,7 @@ def execute(
     retry_failed: bool = False,
     concurrent_runs: int | None = None,
     optimizer_processes: int = 0,
+    drain_after: float | None = None,
 ) -> Execution:
     """Run (or resume) every spec, several at once on one executor; a failing run is recorded
     and the others go on.
@@ -1041,10 +1042,15 @@ def execute(
             (:class:`morphbench.hosts.OptimizerProcesses`), so that several runs' optimizer work
             proceeds at once; 0 runs them in this process, one call at a time. The records are
             the same either way.
+        drain_after: seconds after which no run is opened: the runs open then go on to their
+            end, and the specs not reached are summarised ``skipped`` (a run that had ended is
+            summarised as it ended), so that a session with a time limit stops without
+            interrupting runs, whose resumption would redo their optimizer's work. ``None``:
+            open runs to the last spec.
 
     Raises:
-        ValueError: ``stall_limit`` or ``concurrent_runs`` is below 1, or
-            ``optimizer_processes`` below 0; nothing has been run.
+        ValueError: ``stall_limit`` or ``concurrent_runs`` is below 1, ``optimizer_processes``
+            below 0, or ``drain_after`` negative; nothing has been run.
         KeyboardInterrupt, ExecutorError: the command was interrupted, or the executor cannot
             evaluate at all; every open run's records are kept and its lease released, so
             the same call resumes them.
@@ -1060,6 +1066,8 @@ def execute(
         raise ValueError(f"concurrent runs must be at least 1, got {concurrent_runs}")
     if optimizer_processes < 0:
         raise ValueError(f"optimizer processes must be at least 0, got {optimizer_processes}")
+    if drain_after is not None and not drain_after >= 0:
+        raise ValueError(f"the drain time must be at least 0 seconds, got {drain_after}")
     began = time.perf_counter()
     reporter = reporter or SilentReporter()
     owner = f"{socket.gethostname()}:{os.getpid()}:{uuid.uuid4().hex[:8]}"
@@ -1083,6 +1091,12 @@ def execute(
                 run.rejected = record.rejected
                 summary = run.summary(record.status, record.reason, 0.0)
                 summary.resumed = summary.already_ended = True
+                reporter.run_ended(summary)
+                summaries[spec.run_id] = summary
+                continue
+            if drain_after is not None and time.perf_counter() - began >= drain_after:
+                summary = run.summary(Skipped.SKIPPED, f"not opened: no run opens after {drain_after:g} s of the "
+                                                       "command (--drain-after); rerun it to go on", 0.0)
                 reporter.run_ended(summary)
                 summaries[spec.run_id] = summary
                 continue

@@ -72,7 +72,7 @@ def _run(args: argparse.Namespace) -> int:
     return execute_specs(
         specs, console, "bench reference run", args.store, args.executor, args.workers,
         "bench " + shlex.join(args.argv), concurrent_runs=args.concurrent_runs,
-        optimizer_processes=args.optimizer_processes,
+        optimizer_processes=args.optimizer_processes, drain_after=args.drain_after,
     )
 
 
@@ -177,7 +177,7 @@ def _claims(args: argparse.Namespace) -> int:
 def register_commands(commands: Any) -> None:
     """Add ``reference`` (with ``run``, ``pack``, ``shape``, ``headline`` and ``claims``) to the `bench` subparsers
     ``commands``."""
-    from morphbench.cli import OPTIMIZER_PROCESSES_HELP, at_least
+    from morphbench.cli import DRAIN_AFTER_HELP, OPTIMIZER_PROCESSES_HELP, at_least, duration_argument
 
     reference = commands.add_parser("reference", help="pack, check and summarise the reference shipped with morphbench")
     actions = reference.add_subparsers(dest="reference_command", required=True)
@@ -196,6 +196,7 @@ def register_commands(commands: Any) -> None:
                      help="keep N runs open at once (default: another whenever a worker would idle)")
     run.add_argument("--optimizer-processes", type=at_least("--optimizer-processes", 0), default=0, metavar="N",
                      help=OPTIMIZER_PROCESSES_HELP)
+    run.add_argument("--drain-after", type=duration_argument, default=None, metavar="DURATION", help=DRAIN_AFTER_HELP)
     run.set_defaults(func=_run)
     pack = actions.add_parser(
         "pack", help="pack a finished store as the shipped reference",

@@ -1,0 +1,87 @@
+"""Draining (``execute(drain_after=S)``, ``bench run --drain-after DURATION``): no run opens
+after S seconds, the open ones go on to their end, and a rerun carries on as if nothing had
+stopped."""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from pathlib import Path
+
+import pytest
+
+from morphbench.executors import InlineExecutor
+from morphbench.harness import execute, plan_runs
+from morphbench.store import RunStore
+
+from tests.core._cli import one_line
+from tests.core.test_concurrent_runs import table
+
+SLOW_ASK = '''
+import time
+
+import numpy as np
+from morphbench import Candidate, Optimizer
+
+
+class SlowAsk(Optimizer):
+    """Four random designs per generation; each ask takes 50 ms."""
+
+    name = "slow-ask"
+
+    def __init__(self, space, tasks, seed):
+        super().__init__(space, tasks, seed)
+        self.rng = np.random.default_rng(seed)
+
+    def ask(self):
+        time.sleep(0.05)
+        return [Candidate(self.tasks[0], design) for design in self.space.sample(self.rng, 4)]
+
+    def tell(self, results):
+        pass
+'''
+
+
+@pytest.fixture
+def slow_ask(install_plugin: Callable[..., Path]) -> None:
+    install_plugin("slow-ask", {"morphbench.optimizers": {"slow-ask": "slow_ask:SlowAsk"}}, {"slow_ask": SLOW_ASK})
+
+
+def test_runs_open_at_the_drain_time_end_and_the_rest_wait_for_a_rerun(slow_ask: None, tmp_path: Path) -> None:
+    specs = plan_runs(["slow-ask"], ["Match-v0"], list(range(4)), 16)
+    with RunStore(tmp_path / "whole.sqlite") as store:
+        execute(specs, store, InlineExecutor(), concurrent_runs=1)
+    path = tmp_path / "drained.sqlite"
+    with RunStore(path) as store:
+        drained = execute(specs, store, InlineExecutor(), concurrent_runs=1, drain_after=0.1)
+    assert [s.status for s in drained] == ["finished", "skipped", "skipped", "skipped"]
+    assert drained[1].reason == "not opened: no run opens after 0.1 s of the command (--drain-after); rerun it to go on"
+    with RunStore(path, readonly=True) as store:
+        assert [run.status for run in store.runs()] == ["finished", "running", "running", "running"]
+        assert all(store.run(s.run_id).owner is None for s in drained)
+    with RunStore(path) as store:
+        rerun = execute(specs, store, InlineExecutor(), drain_after=3600)
+    assert [s.status for s in rerun] == ["finished"] * 4 and rerun[0].already_ended
+    assert table(path) == table(tmp_path / "whole.sqlite")
+
+
+def test_a_drain_of_zero_opens_nothing_and_summarises_the_ended_runs_as_they_ended(tmp_path: Path) -> None:
+    path = tmp_path / "s.sqlite"
+    with RunStore(path) as store:
+        execute(plan_runs(["random"], ["Match-v0"], [0], 10), store, InlineExecutor())
+        summaries = execute(plan_runs(["random"], ["Match-v0"], [0, 1], 10), store, InlineExecutor(), drain_after=0)
+    assert [(s.status, s.already_ended) for s in summaries] == [("finished", True), ("skipped", False)]
+    with RunStore(path, readonly=True) as store:
+        assert store.evaluations(summaries[1].run_id) == []
+
+
+def test_bench_run_drains_after_a_duration_and_refuses_a_malformed_one(tmp_path: Path, bench) -> None:
+    done = bench("run", "--task", "Match-v0", "--optimizer", "random", "--seed", "0", "1", "--budget", "5",
+                 "--executor", "inline", "--store", "s.sqlite", "--drain-after", "0s", cwd=tmp_path)
+    assert done.returncode == 0, done.stderr
+    for seed in (0, 1):
+        assert f"random on Match-v0 seed {seed}: skipped: not opened: no run opens after 0 s of the command " \
+               "(--drain-after); rerun it to go on" in done.stderr
+    done = bench("run", "--task", "Match-v0", "--optimizer", "random", "--store", "s.sqlite", "--drain-after", "soon",
+                 cwd=tmp_path)
+    assert done.returncode == 2
+    assert "--drain-after must be a duration such as 5400, 90m or 1h30m, got 'soon'" in one_line(done.stderr)
