@@ -64,10 +64,7 @@ from morphbench.design import DEFAULT_SHAPE, DesignSpace, InvalidDesignError
 from morphbench.evaluation import evaluation_seed
 from morphbench.executors import EvaluationJob, Executor, ExecutorError, JobOutcome
 from morphbench.hosts import (
-    ASK,
-    CONSTRUCTED,
-    SENT,
-    TELL,
+    CallFailure,
     LocalOptimizer,
     OptimizerProcesses,
     OptimizerReply,
@@ -716,13 +713,13 @@ class _Run:
             return self.conclude()
         return self._charge(self._validated(reply.candidates))
 
-    def _failure(self, what: str, detail: str) -> str:
+    def _failure(self, what: CallFailure, detail: str) -> str:
         """The reason stored for a failed call on the optimizer."""
-        if what == CONSTRUCTED:
+        if what == CallFailure.CONSTRUCTED:
             return f"{self.spec.optimizer} could not be constructed:\n{detail}"
-        if what in (ASK, TELL):
+        if what in (CallFailure.ASK, CallFailure.TELL):
             return f"{self.spec.optimizer}.{what}() raised in generation {self.generation}:\n{detail}"
-        if what == SENT:
+        if what == CallFailure.SENT:
             return f"{self.spec.optimizer}'s answer could not be sent from its optimizer process:\n{detail}"
         return f"{self.spec.optimizer}: {detail}"
 

@@ -34,14 +34,27 @@ from morphbench.api import Candidate, Optimizer, Result
 from morphbench.design import DesignSpace
 from morphbench.executors import start_interpreter
 from morphbench.registry import OPTIMIZERS, TASKS
+from morphbench.states import TextEnum
 from morphbench.store import RunSpec
 from morphbench.surrogate import SurrogateRollouts, bind_rollouts
 from morphbench.tasks.spec import TaskSpec
 
-CONSTRUCTED, ASK, TELL, SENT, PROCESS = "constructed", "ask", "tell", "sent", "process"
-"""What an :attr:`OptimizerReply.failure` names: the optimizer could not be constructed, its
-``ask`` or ``tell`` raised, its answer could not be sent to the command's process, or its
-process died."""
+class CallFailure(TextEnum):
+    """What failed in a call on an optimizer (:attr:`OptimizerReply.failure`).
+
+    Attributes:
+        CONSTRUCTED: the optimizer could not be constructed.
+        ASK: its ``ask`` raised.
+        TELL: its ``tell`` raised.
+        SENT: its answer could not be sent to the command's process.
+        PROCESS: its optimizer process died.
+    """
+
+    CONSTRUCTED = "constructed"
+    ASK = "ask"
+    TELL = "tell"
+    SENT = "sent"
+    PROCESS = "process"
 
 
 @dataclass(frozen=True)
@@ -72,8 +85,8 @@ class OptimizerReply:
         rollouts: ``(steps, rollouts)`` its surrogate rollouts spent up to the tell; ``None``
             without a rollout service.
         candidates: the next generation, when it was asked.
-        failure: ``(what, traceback)`` when the call failed (``what`` one of the names in
-            :data:`CONSTRUCTED`'s line); what came before the failure is still in the reply.
+        failure: ``(what failed, the traceback or the cause)`` when the call failed; what came
+            before the failure is still in the reply.
     """
 
     run_id: str
@@ -81,7 +94,7 @@ class OptimizerReply:
     reports: list[tuple[str | None, dict[str, Any]]] = field(default_factory=list)
     rollouts: tuple[int, int] | None = None
     candidates: list[Candidate] | None = None
-    failure: tuple[str, str] | None = None
+    failure: tuple[CallFailure, str] | None = None
 
 
 class HostedOptimizer:
@@ -112,14 +125,14 @@ class HostedOptimizer:
             try:
                 self._construct()
             except Exception:
-                reply.failure = CONSTRUCTED, traceback.format_exc()
+                reply.failure = CallFailure.CONSTRUCTED, traceback.format_exc()
                 return reply
         assert self.optimizer is not None
         if request.results is not None:
             try:
                 self.optimizer.tell(list(request.results))
             except Exception:
-                reply.failure = TELL, traceback.format_exc()
+                reply.failure = CallFailure.TELL, traceback.format_exc()
                 return reply
             reply.told = True
             reply.reports = self.optimizer.take_reports()
@@ -129,7 +142,7 @@ class HostedOptimizer:
             try:
                 reply.candidates = self.optimizer.ask()
             except Exception:
-                reply.failure = ASK, traceback.format_exc()
+                reply.failure = CallFailure.ASK, traceback.format_exc()
         return reply
 
 
@@ -171,7 +184,7 @@ def host_main(connection: Connection) -> None:
                 return
             except Exception:
                 connection.send(OptimizerReply(payload.run_id, reply.told, reply.reports, reply.rollouts,
-                                               failure=(SENT, traceback.format_exc())))
+                                               failure=(CallFailure.SENT, traceback.format_exc())))
 
 
 class _Process:
@@ -218,7 +231,7 @@ class ProcessOptimizer:
     def call(self, request: OptimizerRequest) -> OptimizerReply | None:
         """Send ``request``; ``None``, as its reply comes later (at once when the process is dead)."""
         if self.process.dead is not None:
-            return OptimizerReply(self.run_id, failure=(PROCESS, self.process.dead))
+            return OptimizerReply(self.run_id, failure=(CallFailure.PROCESS, self.process.dead))
         self.process.calls.append(self.run_id)
         self.process.send(("answer", request))
         return None
@@ -285,7 +298,7 @@ class OptimizerProcesses:
                 process.calls.remove(reply.run_id)
                 replies.append(reply)
             if process.dead is not None:
-                replies += [OptimizerReply(run_id, failure=(PROCESS, process.dead)) for run_id in process.calls]
+                replies += [OptimizerReply(run_id, failure=(CallFailure.PROCESS, process.dead)) for run_id in process.calls]
                 process.calls.clear()
         return replies
 

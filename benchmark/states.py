@@ -7,6 +7,7 @@ Each state is declared once, in the module that owns it, as an enum after Optuna
 
 * :class:`morphbench.store.RunStatus`, a stored run's status (the ``runs`` table);
 * :class:`morphbench.harness.Skipped`, the one status a run's summary has beyond a stored run's;
+* :class:`morphbench.hosts.CallFailure`, what failed in a call on an optimizer;
 * :class:`VerificationStatus` here: :mod:`morphbench.verify` computes it and the leaderboard
   shows it, and the leaderboard imports only the run store and modules as light as it
   (DESIGN.md), never the harness that the verifier needs, so it is declared in this module,
