@@ -59,3 +59,39 @@ def install_plugin(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> Iterator[
     for module in written:
         sys.modules.pop(module, None)
     _refresh_registries()
+
+
+PACED_RANDOM = '''
+import os
+import time
+
+import numpy as np
+from morphbench import Candidate, Optimizer, Param
+
+
+class PacedRandom(Optimizer):
+    """Random designs, ``batch`` per generation; each ask sleeps MORPHBENCH_TEST_ASK_SECONDS and
+    each tell MORPHBENCH_TEST_TELL_SECONDS (default 0), read when the call is made."""
+
+    name = "paced-random"
+    parameters = {"batch": Param(2, "designs per generation", low=1)}
+
+    def __init__(self, space, tasks, seed, **params):
+        super().__init__(space, tasks, seed, **params)
+        self.rng = np.random.default_rng(seed)
+
+    def ask(self):
+        time.sleep(float(os.environ.get("MORPHBENCH_TEST_ASK_SECONDS", "0")))
+        return [Candidate(self.tasks[0], design) for design in self.space.sample(self.rng, self.params["batch"])]
+
+    def tell(self, results):
+        time.sleep(float(os.environ.get("MORPHBENCH_TEST_TELL_SECONDS", "0")))
+'''
+"""A random search whose calls take as long as a test needs (a BO's fit, a VAE's training)."""
+
+
+@pytest.fixture
+def paced_random(install_plugin: Callable[..., Path]) -> None:
+    """Register ``paced-random`` (:data:`PACED_RANDOM`) for this test."""
+    install_plugin("paced-random", {"morphbench.optimizers": {"paced-random": "paced_random:PacedRandom"}},
+                   {"paced_random": PACED_RANDOM})

@@ -4,7 +4,6 @@ stopped."""
 
 from __future__ import annotations
 
-from collections.abc import Callable
 from pathlib import Path
 
 import pytest
@@ -16,38 +15,11 @@ from morphbench.store import RunStore
 from tests.core._cli import one_line
 from tests.core.test_concurrent_runs import table
 
-SLOW_ASK = '''
-import time
-
-import numpy as np
-from morphbench import Candidate, Optimizer
-
-
-class SlowAsk(Optimizer):
-    """Four random designs per generation; each ask takes 50 ms."""
-
-    name = "slow-ask"
-
-    def __init__(self, space, tasks, seed):
-        super().__init__(space, tasks, seed)
-        self.rng = np.random.default_rng(seed)
-
-    def ask(self):
-        time.sleep(0.05)
-        return [Candidate(self.tasks[0], design) for design in self.space.sample(self.rng, 4)]
-
-    def tell(self, results):
-        pass
-'''
-
-
-@pytest.fixture
-def slow_ask(install_plugin: Callable[..., Path]) -> None:
-    install_plugin("slow-ask", {"morphbench.optimizers": {"slow-ask": "slow_ask:SlowAsk"}}, {"slow_ask": SLOW_ASK})
-
-
-def test_runs_open_at_the_drain_time_end_and_the_rest_wait_for_a_rerun(slow_ask: None, tmp_path: Path) -> None:
-    specs = plan_runs(["slow-ask"], ["Match-v0"], list(range(4)), 16)
+def test_runs_open_at_the_drain_time_end_and_the_rest_wait_for_a_rerun(
+    paced_random: None, tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    monkeypatch.setenv("MORPHBENCH_TEST_ASK_SECONDS", "0.05")
+    specs = plan_runs(["paced-random"], ["Match-v0"], list(range(4)), 16, optimizer_params={"batch": 4})
     with RunStore(tmp_path / "whole.sqlite") as store:
         execute(specs, store, InlineExecutor(), concurrent_runs=1)
     path = tmp_path / "drained.sqlite"

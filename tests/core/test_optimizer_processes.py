@@ -66,25 +66,11 @@ def test_a_misbehaving_optimizer_fails_or_stalls_its_run_alike_in_a_process(
 
 BROKEN = '''
 import os
-import pickle
 
-import numpy as np
-from morphbench import Candidate, Optimizer
+from paced_random import PacedRandom
 
 
-class _Random(Optimizer):
-    def __init__(self, space, tasks, seed):
-        super().__init__(space, tasks, seed)
-        self.rng = np.random.default_rng(seed)
-
-    def ask(self):
-        return [Candidate(self.tasks[0], d) for d in self.space.sample(self.rng, 4)]
-
-    def tell(self, results):
-        pass
-
-
-class Dies(_Random):
+class Dies(PacedRandom):
     """Its process dies in the second ask."""
     name = "dies"
     asked = 0
@@ -96,7 +82,7 @@ class Dies(_Random):
         return super().ask()
 
 
-class Unsendable(_Random):
+class Unsendable(PacedRandom):
     """Answers with candidates that cannot leave the process."""
     name = "unsendable"
 
@@ -106,17 +92,17 @@ class Unsendable(_Random):
         return candidates
 
 
-class Unbuildable(_Random):
+class Unbuildable(PacedRandom):
     """Cannot be constructed."""
     name = "unbuildable"
 
-    def __init__(self, space, tasks, seed):
+    def __init__(self, space, tasks, seed, **params):
         raise RuntimeError("no parts")
 '''
 
 
 @pytest.fixture
-def broken(install_plugin: Callable[..., Path]) -> None:
+def broken(paced_random: None, install_plugin: Callable[..., Path]) -> None:
     install_plugin("broken-optimizers", {"morphbench.optimizers": {
         "dies": "broken_optimizers:Dies", "unsendable": "broken_optimizers:Unsendable",
         "unbuildable": "broken_optimizers:Unbuildable",
@@ -140,7 +126,7 @@ def test_a_process_that_dies_fails_its_runs_and_the_others_finish(broken: None, 
         assert died.reason == "dies: the optimizer process died (exit code 7)"
     assert {by_optimizer[("random", seed)].status for seed in (0, 1)} == {"finished"}
     with RunStore(path, readonly=True) as store:
-        assert all(len(store.evaluations(by_optimizer[("dies", seed)].run_id)) == 4 for seed in (0, 1))
+        assert all(len(store.evaluations(by_optimizer[("dies", seed)].run_id)) == 2 for seed in (0, 1))
 
 
 def test_an_answer_that_cannot_be_sent_and_a_failed_construction_fail_their_runs(broken: None, tmp_path: Path) -> None:
@@ -180,36 +166,12 @@ def test_runs_begun_in_this_process_resume_in_optimizer_processes_as_if_never_st
     assert _run(path, 2, **specs) == whole
 
 
-SLOW_TELL = '''
-import time
-
-import numpy as np
-from morphbench import Candidate, Optimizer
-
-
-class SlowTell(Optimizer):
-    """One random design per generation; each tell takes 20 ms."""
-
-    name = "slow-tell"
-
-    def __init__(self, space, tasks, seed):
-        super().__init__(space, tasks, seed)
-        self.rng = np.random.default_rng(seed)
-
-    def ask(self):
-        return [Candidate(self.tasks[0], self.space.sample(self.rng, 1)[0])]
-
-    def tell(self, results):
-        time.sleep(0.02)
-'''
-
-
 def test_no_more_runs_are_open_than_workers_and_optimizer_processes(
-    tmp_path: Path, install_plugin: Callable[..., Path]
+    tmp_path: Path, paced_random: None, monkeypatch: pytest.MonkeyPatch
 ) -> None:
-    install_plugin("slow-tell", {"morphbench.optimizers": {"slow-tell": "slow_tell:SlowTell"}}, {"slow_tell": SLOW_TELL})
+    monkeypatch.setenv("MORPHBENCH_TEST_TELL_SECONDS", "0.02")
     events = Events()
-    specs = plan_runs(["slow-tell"], ["Match-v0"], list(range(16)), 8)
+    specs = plan_runs(["paced-random"], ["Match-v0"], list(range(16)), 8, optimizer_params={"batch": 1})
     with RunStore(tmp_path / "s.sqlite") as store, ProcessExecutor(2) as executor:
         summaries = execute(specs, store, executor, events, optimizer_processes=2)
     assert [s.status for s in summaries] == ["finished"] * 16

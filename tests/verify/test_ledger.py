@@ -136,40 +136,15 @@ def test_a_malformed_verdict_is_named_with_its_run(match_store: Path, tmp_path: 
     assert f"the verdict of run {first['run_id']} is malformed" in capsys.readouterr().err
 
 
-SLOW_ASK = '''
-import os
-import time
-
-import numpy as np
-from morphbench import Candidate, Optimizer
-
-
-class SlowAsk(Optimizer):
-    """Random designs, two per generation; each ask sleeps MORPHBENCH_TEST_ASK_SECONDS."""
-
-    name = "slow-ask"
-
-    def __init__(self, space, tasks, seed):
-        super().__init__(space, tasks, seed)
-        self.rng = np.random.default_rng(seed)
-
-    def ask(self):
-        time.sleep(float(os.environ.get("MORPHBENCH_TEST_ASK_SECONDS", "0")))
-        return [Candidate(self.tasks[0], design) for design in self.space.sample(self.rng, 2)]
-
-    def tell(self, results):
-        pass
-'''
 ASK_SECONDS = 0.4
-"""How long each replayed ask of the slow optimizer takes: three asks per run, so about a second
-and a half between two runs' verdicts, time enough to stop the command after the first."""
+"""How long each replayed ask of ``paced-random`` takes: three asks per run, so more than a second
+between two runs' verdicts, time enough to stop the command after the first."""
 
 
 def test_a_verification_stopped_by_sigterm_keeps_the_ended_verdicts_and_resumes(
-    tmp_path: Path, install_plugin, capsys
+    tmp_path: Path, paced_random: None, capsys
 ) -> None:
-    install_plugin("slow-ask", {"morphbench.optimizers": {"slow-ask": "slow_ask:SlowAsk"}}, {"slow_ask": SLOW_ASK})
-    store = make_store(tmp_path / "s.sqlite", ["slow-ask"], ["Match-v0"], 6, seeds=range(6))
+    store = make_store(tmp_path / "s.sqlite", ["paced-random"], ["Match-v0"], 6, seeds=range(6))
     ledger = tmp_path / "verdicts.jsonl"
     argv = ["verify", "--store", str(store), "--ledger", str(ledger), *INLINE]
     command = subprocess.Popen(
@@ -191,9 +166,8 @@ def test_a_verification_stopped_by_sigterm_keeps_the_ended_verdicts_and_resumes(
     assert f"6 run(s): 6 verified, 0 unverified, 0 failed; {kept} of them from the ledger" in capsys.readouterr().out
 
 
-def test_a_verification_stopped_without_a_ledger_says_that_nothing_is_kept(tmp_path: Path, install_plugin) -> None:
-    install_plugin("slow-ask", {"morphbench.optimizers": {"slow-ask": "slow_ask:SlowAsk"}}, {"slow_ask": SLOW_ASK})
-    store = make_store(tmp_path / "s.sqlite", ["slow-ask"], ["Match-v0"], 6, seeds=range(3))
+def test_a_verification_stopped_without_a_ledger_says_that_nothing_is_kept(tmp_path: Path, paced_random: None) -> None:
+    store = make_store(tmp_path / "s.sqlite", ["paced-random"], ["Match-v0"], 6, seeds=range(3))
     command = subprocess.Popen(
         [sys.executable, "-m", "morphbench", "verify", "--store", str(store), *INLINE],
         stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
