@@ -1075,10 +1075,22 @@ def execute(
         """The specs' runs to run, each claimed; the others summarised on the way (a spec given
         twice is run once)."""
         for spec in {spec.run_id: spec for spec in specs}.values():
-            record = store.ensure_run(spec, provenance(spec.optimizer, spec.tasks))
-            if record.status == RunStatus.FAILED and retry_failed:
-                store.reopen(spec.run_id)
-                record = store.run(spec.run_id) or record
+            draining = drain_after is not None and time.perf_counter() - began >= drain_after
+            if draining:  # no new run and no reopened one: record nothing, not even a run's row
+                stored = store.run(spec.run_id)
+                if stored is None or not stored.status.is_final():
+                    summary = _Run(spec, store, reporter, stall_limit).summary(
+                        Skipped.SKIPPED, f"not opened: no run opens after {drain_after:g} s of the command "
+                                         "(--drain-after); rerun it to go on", 0.0)
+                    reporter.run_ended(summary)
+                    summaries[spec.run_id] = summary
+                    continue
+                record = stored
+            else:
+                record = store.ensure_run(spec, provenance(spec.optimizer, spec.tasks))
+                if record.status == RunStatus.FAILED and retry_failed:
+                    store.reopen(spec.run_id)
+                    record = store.run(spec.run_id) or record
             run = _Run(spec, store, reporter, stall_limit)
             if record.status.is_final():
                 for evaluation in run.records.values():
@@ -1088,12 +1100,6 @@ def execute(
                 run.rejected = record.rejected
                 summary = run.summary(record.status, record.reason, 0.0)
                 summary.resumed = summary.already_ended = True
-                reporter.run_ended(summary)
-                summaries[spec.run_id] = summary
-                continue
-            if drain_after is not None and time.perf_counter() - began >= drain_after:
-                summary = run.summary(Skipped.SKIPPED, f"not opened: no run opens after {drain_after:g} s of the "
-                                                       "command (--drain-after); rerun it to go on", 0.0)
                 reporter.run_ended(summary)
                 summaries[spec.run_id] = summary
                 continue

@@ -28,8 +28,8 @@ def test_runs_open_at_the_drain_time_end_and_the_rest_wait_for_a_rerun(
     assert [s.status for s in drained] == ["finished", "skipped", "skipped", "skipped"]
     assert drained[1].reason == "not opened: no run opens after 0.1 s of the command (--drain-after); rerun it to go on"
     with RunStore(path, readonly=True) as store:
-        assert [run.status for run in store.runs()] == ["finished", "running", "running", "running"]
-        assert all(store.run(s.run_id).owner is None for s in drained)
+        assert [run.run_id for run in store.runs()] == [drained[0].run_id]
+        assert store.runs()[0].status == "finished"
     with RunStore(path) as store:
         rerun = execute(specs, store, InlineExecutor(), drain_after=3600)
     assert [s.status for s in rerun] == ["finished"] * 4 and rerun[0].already_ended
@@ -43,7 +43,7 @@ def test_a_drain_of_zero_opens_nothing_and_summarises_the_ended_runs_as_they_end
         summaries = execute(plan_runs(["random"], ["Match-v0"], [0, 1], 10), store, InlineExecutor(), drain_after=0)
     assert [(s.status, s.already_ended) for s in summaries] == [("finished", True), ("skipped", False)]
     with RunStore(path, readonly=True) as store:
-        assert store.evaluations(summaries[1].run_id) == []
+        assert store.run(summaries[1].run_id) is None
 
 
 def test_bench_run_drains_after_a_duration_and_refuses_a_malformed_one(tmp_path: Path, bench) -> None:
