@@ -316,6 +316,11 @@ def optimizer_problems(store: ReplayStore, run: RunRecord, records: Sequence[Eva
     if summary.status == RunStatus.FAILED:
         lines = (summary.reason or "").strip().splitlines()
         reason = lines[0] if len(lines) < 2 else f"{lines[0]} ... {lines[-1]}"
+        elsewhere = _another_cpu(run.provenance.machine, machine())
+        if elsewhere and reason.startswith("replay diverged"):
+            version += (f" (possible cause: {elsewhere}: an optimizer whose own arithmetic (a network's training, "
+                        "a GP's fit) runs on these kernels replays only on the kind of CPU its run was made on, "
+                        "docs/verify.md)")
         return [f"{reason}{version}"], []
     problems = []
     replayed = sum(summary.evaluations.values())
@@ -521,25 +526,32 @@ def cross_cpu_rtol(protocol: str) -> float | None:
 
 
 def _machine_causes(recorded: Mapping[str, Any], here: Mapping[str, Any], protocol: str) -> list[str]:
-    """How the recording machine's floating point may differ from this one's: the kernels
-    recorded from morphbench 0.2 on (:func:`morphbench.harness.floating_point_kernels`), else
-    the processor and operating system; with what that means for ``protocol``'s records."""
+    """How the recording machine's floating point may differ from this one's
+    (:func:`_another_cpu`), with what that means for ``protocol``'s records."""
     tolerance = cross_cpu_rtol(protocol)
     if tolerance is None:
         hint = (f"{protocol} records reproduce only on the kind of CPU they were made on, as its search carries "
                 "a last-digit difference on (docs/verify.md)")
     else:
         hint = f"floating point may differ in the last digits: --rtol {tolerance:g} accepts another CPU's"
+    elsewhere = _another_cpu(recorded, here)
+    return [f"{elsewhere}, {hint}"] if elsewhere else []
+
+
+def _another_cpu(recorded: Mapping[str, Any], here: Mapping[str, Any]) -> str | None:
+    """How the recording machine's floating point may differ from this one's, or ``None``: the
+    kernels recorded from morphbench 0.2 on (:func:`morphbench.harness.floating_point_kernels`),
+    else the processor and operating system."""
     kernels = [
         f"{name} {'+'.join(recorded[name]) or 'none'} recorded, {'+'.join(here[name]) or 'none'} here"
         for name in ("simd", "blas")
         if name in recorded and list(recorded[name]) != list(here[name])
     ]
     if kernels:
-        return [f"another CPU's kernels ({'; '.join(kernels)}), {hint}"]
+        return f"another CPU's kernels ({'; '.join(kernels)})"
     if (recorded.get("machine"), recorded.get("platform")) != (here["machine"], here["platform"]):
-        return [f"recorded on {recorded.get('machine')} {recorded.get('platform')}, {hint}"]
-    return []
+        return f"recorded on {recorded.get('machine')} {recorded.get('platform')}"
+    return None
 
 
 def _job_settings(run: RunRecord) -> tuple[Protocol | None, tuple[tuple[str, Any], ...]]:

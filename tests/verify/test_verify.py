@@ -63,6 +63,20 @@ def test_a_changed_fitness_makes_a_fitness_driven_optimizer_diverge(match_store:
     assert any("replay diverged" in problem or "charged" in problem for problem in ga.problems), ga.problems
 
 
+def test_a_replay_that_diverges_on_a_run_of_another_cpu_names_its_kernels(match_store: Path) -> None:
+    run_id = run_ids(match_store)["ga/none"]
+    sql(match_store, f"UPDATE evaluations SET fitness = 1.0 WHERE run_id = '{run_id}' AND idx = 0")
+    [here] = [v for v in verify_stores([match_store], InlineExecutor(), sample=0) if v.run.run_id == run_id]
+    assert [p for p in here.problems if p.startswith("replay diverged")] and not any("CPU" in p for p in here.problems)
+    sql(match_store, f"""UPDATE runs SET machine = json_set(machine, '$.simd', json('["X86_V2","X86_V4"]'))
+                         WHERE run_id = '{run_id}'""")
+    [elsewhere] = [v for v in verify_stores([match_store], InlineExecutor(), sample=0) if v.run.run_id == run_id]
+    simd = "+".join(floating_point_kernels()["simd"])
+    assert any(p.startswith("replay diverged") and f"(possible cause: another CPU's kernels (simd X86_V2+X86_V4 "
+               f"recorded, {simd} here): an optimizer whose own arithmetic" in p for p in elsewhere.problems), \
+        elsewhere.problems
+
+
 def test_replays_in_two_processes_find_what_replays_in_this_one_find(match_store: Path, walker_store: Path) -> None:
     ga = run_ids(match_store)["ga/none"]
     sql(match_store, f"UPDATE evaluations SET fitness = 1.0 WHERE run_id = '{ga}' AND idx = 0")
