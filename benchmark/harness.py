@@ -1071,28 +1071,24 @@ def execute(
     leases = _Leases(store, owner)
     summaries: dict[str, RunSummary] = {}
 
+    def summarise(summary: RunSummary) -> None:
+        reporter.run_ended(summary)
+        summaries[summary.run_id] = summary
+
     def claimed() -> Iterator[_Run]:
         """The specs' runs to run, each claimed; the others summarised on the way (a spec given
         twice is run once)."""
         for spec in {spec.run_id: spec for spec in specs}.values():
             draining = drain_after is not None and time.perf_counter() - began >= drain_after
             if draining:  # no new run and no reopened one: record nothing, not even a run's row
-                stored = store.run(spec.run_id)
-                if stored is None or not stored.status.is_final():
-                    summary = _Run(spec, store, reporter, stall_limit).summary(
-                        Skipped.SKIPPED, f"not opened: no run opens after {drain_after:g} s of the command "
-                                         "(--drain-after); rerun it to go on", 0.0)
-                    reporter.run_ended(summary)
-                    summaries[spec.run_id] = summary
-                    continue
-                record = stored
+                record = store.run(spec.run_id)
             else:
                 record = store.ensure_run(spec, provenance(spec.optimizer, spec.tasks))
                 if record.status == RunStatus.FAILED and retry_failed:
                     store.reopen(spec.run_id)
                     record = store.run(spec.run_id) or record
             run = _Run(spec, store, reporter, stall_limit)
-            if record.status.is_final():
+            if record is not None and record.status.is_final():
                 for evaluation in run.records.values():
                     run.charged[evaluation.task] += 1
                     run._note(evaluation)
@@ -1100,16 +1096,17 @@ def execute(
                 run.rejected = record.rejected
                 summary = run.summary(record.status, record.reason, 0.0)
                 summary.resumed = summary.already_ended = True
-                reporter.run_ended(summary)
-                summaries[spec.run_id] = summary
+                summarise(summary)
+                continue
+            if record is None or draining:
+                summarise(run.summary(Skipped.SKIPPED, f"not opened: no run opens after {drain_after:g} s of the "
+                                                       "command (--drain-after); rerun it to go on", 0.0))
                 continue
             mismatch = _version_mismatch(record, spec)
             stale_after = 0.0 if _owner_is_dead(record.owner) else LEASE_STALE_S
             if mismatch or not store.claim(spec.run_id, owner, stale_after):
                 reason = mismatch or f"run {spec.run_id} is being run by another process ({record.owner})"
-                summary = run.summary(Skipped.SKIPPED, reason, 0.0)
-                reporter.run_ended(summary)
-                summaries[spec.run_id] = summary
+                summarise(run.summary(Skipped.SKIPPED, reason, 0.0))
                 continue
             leases.add(run)
             reporter.run_started(spec, spec.run_id, spec.budget * len(spec.tasks), len(run.records))
@@ -1118,9 +1115,7 @@ def execute(
     def ended(run: _Run, status: RunStatus, reason: str | None) -> None:
         store.finish(run.run_id, owner, status, reason, run.generation, run.rejected)
         leases.discard(run)
-        summary = run.summary(status, reason, time.perf_counter() - run.began)
-        reporter.run_ended(summary)
-        summaries[run.run_id] = summary
+        summarise(run.summary(status, reason, time.perf_counter() - run.began))
 
     processes = OptimizerProcesses(optimizer_processes) if optimizer_processes else None
     try:

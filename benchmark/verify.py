@@ -401,10 +401,11 @@ class RunVerification:
             ValueError: ``verdict`` is not what :meth:`verdict` writes.
         """
         try:
+            if any(c["reproduced"] not in (True, False, None) for c in verdict["checks"]):
+                raise ValueError("a check's reproduced is not true, false or null")
             checks = [
                 RecordCheck(str(c["task"]), str(c["design"]), float.fromhex(c["recorded"]),
-                            None if c["replayed"] is None else float.fromhex(c["replayed"]),
-                            c["reproduced"] if c["reproduced"] in (True, False, None) else _malformed("reproduced"),
+                            None if c["replayed"] is None else float.fromhex(c["replayed"]), c["reproduced"],
                             None if c["reason"] is None else str(c["reason"]), float(c["seconds"]))
                 for c in verdict["checks"]
             ]
@@ -427,10 +428,6 @@ class RunVerification:
         checked = [c for c in self.checks if c.reproduced is not None]
         reproduced = sum(c.reproduced is True for c in checked)
         return len(checked), reproduced, len(checked) - reproduced
-
-
-def _malformed(name: str) -> None:
-    raise ValueError(f"{name} is not true, false or null")
 
 
 def sample_records(

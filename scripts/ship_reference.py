@@ -5,8 +5,9 @@
 What a maintainer does at each stop of the reference's computation (docs/reference.md,
 "Results"), in order, each step through morphbench's own commands:
 
-1. a consistent copy of STORE (SQLite's online backup, so the commands computing it may still be
-   running), compacted (``bench store compact``), written over studies/reference-sine.sqlite,
+1. a consistent copy of STORE (``morphbench.reference.compact_copy``, SQLite's online backup, so
+   the commands computing it may still be running), compacted (``bench store compact``), written
+   over studies/reference-sine.sqlite,
    the store that is committed and resumes;
 2. the copy packed as the shipped reference (``bench reference pack``, ``--partial`` while the
    table is incomplete);
@@ -23,12 +24,12 @@ import argparse
 import contextlib
 import io
 import shutil
-import sqlite3
 import sys
 import tempfile
 from pathlib import Path
 
 from morphbench.cli import main as bench
+from morphbench.reference import compact_copy
 
 ROOT = Path(__file__).resolve().parents[1]
 COMMITTED_STORE = ROOT / "studies" / "reference-sine.sqlite"
@@ -53,11 +54,8 @@ def _bench(*argv: str) -> str:
 
 
 def snapshot(source: Path, target: Path) -> None:
-    """A consistent copy of the store ``source`` (opened read-only) at ``target``, compacted."""
-    with sqlite3.connect(f"{source.resolve().as_uri()}?mode=ro", uri=True) as reading, sqlite3.connect(target) as writing:
-        reading.backup(writing)
-    reading.close()
-    writing.close()
+    """A consistent copy of the store ``source`` (only read) at ``target``, its artifacts compressed."""
+    compact_copy(source, target)
     print(_bench("store", "compact", str(target)).strip())
 
 
