@@ -464,15 +464,19 @@ class RunStore:
 
     @contextmanager
     def _write(self) -> Iterator[None]:
+        """One write transaction. Whatever stops it (an error, or a Ctrl-C landing anywhere, even
+        between ``BEGIN`` and the body) rolls back what it began, so the connection stays usable
+        for the writes that keep a stopped command's records (releasing its leases)."""
         if self.readonly:
             raise StoreError(f"{self.path}: opened read-only")
-        self._db.execute("BEGIN IMMEDIATE")
         try:
+            self._db.execute("BEGIN IMMEDIATE")
             yield
+            self._db.execute("COMMIT")
         except BaseException:
-            self._db.execute("ROLLBACK")
+            if self._db.in_transaction:
+                self._db.execute("ROLLBACK")
             raise
-        self._db.execute("COMMIT")
 
     # runs -------------------------------------------------------------------------------------
 

@@ -79,3 +79,34 @@ def test_two_bench_run_processes_share_one_store_without_corrupting_it(tmp_path:
     with RunStore(tmp_path / "alone.sqlite") as alone:
         execute(plan_runs(["ga", "random"], ["Slow-v0"], [0, 1, 2], 60), alone, InlineExecutor())
     assert records(store) == records(tmp_path / "alone.sqlite")
+
+
+class _InterruptedAfterBegin:
+    """A store connection on which Ctrl-C lands just after the next BEGIN has run."""
+
+    def __init__(self, connection: sqlite3.Connection) -> None:
+        self.connection = connection
+        self.armed = True
+
+    def execute(self, statement: str, *args):
+        result = self.connection.execute(statement, *args)
+        if self.armed and statement == "BEGIN IMMEDIATE":
+            self.armed = False
+            raise KeyboardInterrupt
+        return result
+
+    def __getattr__(self, name: str):
+        return getattr(self.connection, name)
+
+
+def test_a_ctrl_c_between_begin_and_the_write_leaves_the_store_writable(tmp_path: Path) -> None:
+    specs = plan_runs(["random"], ["Match-v0"], [0], 6)
+    with RunStore(tmp_path / "s.sqlite") as store:
+        execute(specs, store, InlineExecutor())
+        [run] = store.runs()
+        store._db = _InterruptedAfterBegin(store._db)
+        with pytest.raises(KeyboardInterrupt):
+            store.release(run.run_id, "me")
+        assert not store._db.in_transaction
+        store.release(run.run_id, "me")
+        store.heartbeat(run.run_id, "me", 1, 0)
